@@ -1,0 +1,5 @@
+import sys
+
+from lanesim.cli import main
+
+sys.exit(main())

@@ -1,0 +1,72 @@
+"""The ``lanesim`` command line.
+
+Each sub-command lives in its own module exposing ``add_parser(subparsers)``
+(which registers its options and sets ``func``) and ``main(options)``, so every
+command can be imported and tested without a shell (SUMO's
+``get_options(args)`` / ``main(options)`` split). User mistakes end as the one
+line ``lanesim: error: <where>: <what> (<hint>)`` with exit status 2; a
+traceback is shown only with ``--debug``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+
+from lanesim.errors import LanesimError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage mistake is one line like every other error."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        where = self.prog.removeprefix("lanesim").strip() or "command line"
+        sys.stderr.write(f"lanesim: error: {where}: {message} (see '{self.prog} --help')\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def _commands():
+    # Imported here so `lanesim --help` stays fast and import errors stay local.
+    from lanesim.cli import demo, net
+
+    mods = [net, demo]
+    for optional in ("run", "batch", "report", "train", "eval", "detect"):
+        try:
+            mods.append(__import__(f"lanesim.cli.{optional}", fromlist=["add_parser"]))
+        except ModuleNotFoundError as err:
+            if err.name != f"lanesim.cli.{optional}":
+                raise
+    return mods
+
+
+def get_options(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    parser = _Parser(prog="lanesim", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for mod in _commands():
+        mod.add_parser(sub)
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    options = get_options(argv)
+    try:
+        return int(options.func(options) or 0)
+    except LanesimError as err:
+        if options.debug:
+            traceback.print_exc()
+        sys.stderr.write(f"lanesim: error: {err.line()}\n")
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        sys.stderr.write("lanesim: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

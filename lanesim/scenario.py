@@ -1,0 +1,267 @@
+"""Scenarios: one TOML file says which road, what traffic, which ego, how long.
+
+A scenario has the sections ``[network]``, ``[traffic]`` (with
+``[[traffic.vehicle_types]]``), ``[ego]``, ``[episode]``, ``[observation]`` and
+``[reward]``; every key is optional except the network. Bundled scenarios are
+named ``<road>/<scenario>`` (``highway3/dense``) and live next to their road in
+``sumo_nets/``; any other path is a user's file, whose relative network path is
+resolved from the file's folder. Unknown keys and bad values are errors naming
+the file, the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from lanesim import config
+from lanesim.config import option
+from lanesim.errors import LanesimError
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    name: str = option("", doc="a bundled road (e.g. 'highway3'); or give 'path'")
+    path: str = option("", doc="a .net.xml file, relative to the scenario file")
+
+
+@dataclass(frozen=True)
+class VehicleTypeConfig:
+    id: str = option(doc="vehicle type id, e.g. 'car'")
+    share: float = option(doc="fraction of the background traffic", min=0.0, max=1.0,
+                          min_open=True)
+    vclass: str = option("passenger", doc="SUMO vehicle class",
+                         choices=("passenger", "truck", "bus", "motorcycle", "trailer"))
+    length_m: float = option(4.5, doc="vehicle length", min=1.0, max=30.0)
+    width_m: float = option(1.8, doc="vehicle width", min=0.5, max=3.0)
+    max_speed_mps: float = option(40.0, doc="top speed of the vehicle", min=1.0, max=80.0)
+    accel_mps2: float = option(2.6, doc="maximum acceleration", min=0.1, max=10.0)
+    decel_mps2: float = option(4.5, doc="comfortable deceleration", min=0.1, max=10.0)
+    speed_factor: float = option(1.0, doc="mean desired speed ÷ speed limit", min=0.2,
+                                 max=2.0)
+    speed_dev: float = option(0.1, doc="spread of the speed factor (std)", min=0.0, max=1.0)
+    sigma: float = option(0.5, doc="driver imperfection (Krauss sigma)", min=0.0, max=1.0)
+    tau_s: float = option(1.0, doc="desired time headway", min=0.1, max=5.0)
+    min_gap_m: float = option(2.5, doc="standstill gap", min=0.0, max=10.0)
+    lc_speed_gain: float = option(1.0, doc="eagerness to change lanes for speed (LC2013)",
+                                  min=0.0, max=100.0)
+    lc_keep_right: float = option(1.0, doc="eagerness to keep right (LC2013)", min=0.0,
+                                  max=100.0)
+
+
+def _default_vehicle_types() -> tuple[VehicleTypeConfig, ...]:
+    return (
+        VehicleTypeConfig(id="car", share=0.8, speed_factor=0.9, speed_dev=0.1),
+        VehicleTypeConfig(id="truck", share=0.2, vclass="truck", length_m=12.0, width_m=2.5,
+                          max_speed_mps=25.0, accel_mps2=1.0, decel_mps2=4.0,
+                          speed_factor=1.0, speed_dev=0.05),
+    )
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    density_veh_h_lane: float = option(800.0, doc="background demand per lane of each "
+                                       "source edge", min=0.0, max=3000.0)
+    source_density_veh_h_lane: dict[str, float] = option(
+        default_factory=dict, doc="per-source-edge demand overriding density_veh_h_lane")
+    warmup_s: float = option(120.0, doc="traffic runs this long before the ego enters",
+                             min=0.0, max=3600.0)
+    vehicle_types: tuple[VehicleTypeConfig, ...] = option(
+        default_factory=_default_vehicle_types, doc="the background vehicle mix")
+
+
+@dataclass(frozen=True)
+class EgoConfig:
+    route: tuple[str, ...] = option((), doc="edge ids; default: the longest source→sink path")
+    start_lane: int | str = option("random", doc="lane index (0 = rightmost) or 'random'")
+    depart_pos_m: float = option(100.0, doc="where on its first edge the ego enters",
+                                 min=0.0)
+    max_speed_mps: float = option(36.1, doc="the ego's top speed (and target-speed cap)",
+                                  min=1.0, max=80.0)
+    speed_step_mps: float = option(2.0, doc="target-speed change of FASTER/SLOWER",
+                                   min=0.1, max=20.0)
+    safety: str = option("sumo", doc="'sumo': SUMO's safety checks; 'none': commands as given",
+                         choices=("sumo", "none"))
+    length_m: float = option(4.5, doc="ego length", min=1.0, max=30.0)
+    width_m: float = option(1.8, doc="ego width", min=0.5, max=3.0)
+    accel_mps2: float = option(2.6, doc="ego maximum acceleration", min=0.1, max=10.0)
+    decel_mps2: float = option(4.5, doc="ego comfortable deceleration", min=0.1, max=10.0)
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    duration_s: float = option(120.0, doc="time limit after the ego enters (truncation)",
+                               min=1.0, max=36000.0)
+    step_length_s: float = option(0.1, doc="SUMO step", min=0.01, max=1.0)
+    decision_interval_s: float = option(0.5, doc="each action holds this long", min=0.01,
+                                        max=10.0)
+    lane_change_duration_s: float = option(2.0, doc="time a lane change takes (visible)",
+                                           min=0.0, max=10.0)
+    time_to_teleport_s: float = option(-1.0, doc="SUMO teleports stuck vehicles after "
+                                       "this; <= 0 never")
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    image: bool = option(True, doc="grayscale bird's-eye image stack")
+    sensor: bool = option(True, doc="360-ray occupancy sensor stack")
+    ego: bool = option(True, doc="ego state vector")
+    stack: int = option(4, doc="frames per stack (newest last)", min=1, max=16)
+    image_size_px: int = option(80, doc="observation image side", min=16, max=512)
+    render_size_px: int = option(320, doc="full-resolution frame side", min=64, max=2048)
+    metres_per_pixel: float = option(0.3125, doc="render scale of the full frame",
+                                     min=0.01, max=5.0)
+    sensor_range_m: float = option(100.0, doc="ray length; distances are ÷ this", min=1.0,
+                                   max=500.0)
+    sensor_road_edges: bool = option(False, doc="rays also stop at the road's outer edges")
+    lane_detection: bool = option(False, doc="run lane detection each decision")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    speed_weight: float = option(1.0, doc="× ego speed ÷ ego max speed, each decision")
+    collision_penalty: float = option(-10.0, doc="added once on a collision", max=0.0)
+    lane_change_cost: float = option(-0.05, doc="added per lane change started", max=0.0)
+    lane_centre_weight: float = option(0.1, doc="× exp(-1.2·d) (AirSim), 0 below 2 m/s")
+    refused_action_cost: float = option(0.0, doc="added when a request is refused or "
+                                        "impossible", max=0.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``network_file`` is resolved to an absolute path."""
+
+    name: str
+    source: Path | None
+    network_file: Path
+    network: NetworkConfig
+    traffic: TrafficConfig
+    ego: EgoConfig
+    episode: EpisodeConfig
+    observation: ObservationConfig
+    reward: RewardConfig
+
+    @property
+    def steps_per_decision(self) -> int:
+        return max(1, round(self.episode.decision_interval_s / self.episode.step_length_s))
+
+    def replace(self, **sections) -> Scenario:
+        """A copy with whole sections or section keys changed, re-validated."""
+        table = config.to_table(self)
+        for section, values in sections.items():
+            table.setdefault(section, {}).update(values)
+        return from_table(table_only(table), self.name, self.source, _base_dir(self.source))
+
+
+_SECTIONS = {
+    "network": NetworkConfig, "traffic": TrafficConfig, "ego": EgoConfig,
+    "episode": EpisodeConfig, "observation": ObservationConfig, "reward": RewardConfig,
+}
+
+
+def table_only(table: dict) -> dict:
+    return {k: v for k, v in table.items() if k in _SECTIONS}
+
+
+def _base_dir(source: Path | None) -> Path:
+    return source.parent if source is not None else Path.cwd()
+
+
+def bundled_scenarios() -> list[str]:
+    """Names of every bundled scenario, e.g. ['highway3/dense', 'highway3/light', ...]."""
+    root = resources.files("sumo_nets")
+    names = []
+    for road in sorted(p for p in root.iterdir() if p.is_dir()):
+        for file in sorted(road.iterdir()):
+            if file.name.endswith(".toml"):
+                names.append(f"{road.name}/{file.name.removesuffix('.toml')}")
+    return names
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> tuple[str, Path]:
+    """A bundled name ('highway3/dense') or a file path → (display name, file)."""
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix == ".toml" or path.exists():
+        return path.stem if path.parent == Path() else text, path
+    parts = text.split("/")
+    if len(parts) == 2:
+        candidate = Path(str(resources.files("sumo_nets") / parts[0] / f"{parts[1]}.toml"))
+        if candidate.is_file():
+            return text, candidate
+    raise LanesimError(text, "no such scenario",
+                       f"give a .toml file or one of: {', '.join(bundled_scenarios())}")
+
+
+def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Scenario:
+    """Read and validate a scenario; ``overrides`` are merged per section first."""
+    name, path = resolve_scenario_path(name_or_path)
+    table = config.read_toml(path)
+    for section, values in (overrides or {}).items():
+        if not isinstance(values, dict):
+            raise LanesimError(path, f"override for '{section}' is not a table",
+                               "give overrides as {section: {key: value}}")
+        table.setdefault(section, {}).update(values)
+    return from_table(table, name, path.resolve(), path.resolve().parent)
+
+
+def from_table(table: dict, name: str, source: Path | None, base_dir: Path) -> Scenario:
+    where = str(source) if source else name
+    unknown = [k for k in table if k not in _SECTIONS]
+    if unknown:
+        raise LanesimError(where, f"unknown section '[{unknown[0]}]'",
+                           f"allowed: {', '.join(f'[{s}]' for s in _SECTIONS)}")
+    sections = {}
+    for key, cls in _SECTIONS.items():
+        value = table.get(key, {})
+        if not isinstance(value, dict):
+            raise LanesimError(where, f"'{key}' must be a table", f"write it as [{key}]")
+        sections[key] = config.build(cls, value, f"{where}::{key}")
+    traffic: TrafficConfig = sections["traffic"]
+    shares = sum(v.share for v in traffic.vehicle_types)
+    if traffic.vehicle_types and abs(shares - 1.0) > 1e-6:
+        raise LanesimError(where, f"traffic.vehicle_types shares add up to {shares:g}",
+                           "make the shares add up to 1")
+    ids = [v.id for v in traffic.vehicle_types]
+    if len(set(ids)) != len(ids) or "ego" in ids:
+        raise LanesimError(where, "traffic.vehicle_types ids must be unique and not 'ego'",
+                           "rename the duplicated type")
+    ego: EgoConfig = sections["ego"]
+    if isinstance(ego.start_lane, str) and ego.start_lane != "random":
+        raise LanesimError(where, f"ego.start_lane = {ego.start_lane!r} is not allowed",
+                           "give a lane index (0 = rightmost) or 'random'")
+    episode: EpisodeConfig = sections["episode"]
+    if episode.decision_interval_s + 1e-9 < episode.step_length_s:
+        raise LanesimError(where, "episode.decision_interval_s is shorter than one step",
+                           "make it a multiple of episode.step_length_s")
+    network_file = _network_file(sections["network"], where, base_dir)
+    return Scenario(name=name, source=source, network_file=network_file, **sections)
+
+
+def _network_file(network: NetworkConfig, where: str, base_dir: Path) -> Path:
+    from lanesim.roads import bundled_net_path
+
+    if bool(network.name) == bool(network.path):
+        raise LanesimError(where, "[network] needs exactly one of 'name' or 'path'",
+                           "name = 'highway3' for a bundled road, path = 'my.net.xml' for yours")
+    if network.name:
+        return bundled_net_path(network.name)
+    path = (base_dir / network.path).resolve()
+    if not path.is_file():
+        raise LanesimError(where, f"network.path: no such file {path}",
+                           "give the .net.xml path relative to the scenario file")
+    return path
+
+
+def describe(cls: type = Scenario) -> list[tuple[str, str, object, str]]:
+    """(section, key, default, doc) for every scenario key, for docs and --help."""
+    rows = []
+    for section, section_cls in _SECTIONS.items():
+        for f in dataclasses.fields(section_cls):
+            default = f.default if f.default is not dataclasses.MISSING else (
+                f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+            rows.append((section, f.name, config.to_table(default), f.metadata.get("doc", "")))
+    return rows

@@ -1,0 +1,392 @@
+"""One running SUMO simulation, seen from the ego vehicle.
+
+:class:`Simulation` owns the connection to SUMO: it starts SUMO with explicit
+options, reloads it for each new episode (``load``, about 10 ms, instead of a
+restart), inserts and commands the ego, and after every decision hands back a
+:class:`Snapshot` of the ego and its neighbourhood read from subscriptions
+(one context subscription for the neighbours, one variable subscription for the
+ego) rather than per-vehicle getters. libsumo (in-process) is the default
+backend; TraCI (a socket to a SUMO process) is chosen by argument, for
+``sumo-gui``. libsumo allows one simulation per process (sumo#7694), so a
+second concurrent libsumo start raises a clear error; run parallel simulations
+in separate processes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from lanesim.errors import LanesimError, SumoError
+from lanesim.sumo.binaries import binary
+
+Backend = Literal["libsumo", "traci"]
+SafetyMode = Literal["sumo", "none"]
+
+# TraCI variable ids (traci.constants); spelled out so that reading the
+# subscription results does not depend on which backend module is loaded.
+_SPEED, _POSITION, _ANGLE, _LENGTH, _WIDTH = 0x40, 0x42, 0x43, 0x44, 0x4D
+_TYPE, _ROAD_ID, _LANE_ID, _LANE_INDEX, _LANE_POSITION = 0x4F, 0x50, 0x51, 0x52, 0x56
+_DISTANCE, _LATERAL_LANE_POSITION, _LEADER = 0x84, 0xB8, 0x68
+_CMD_GET_VEHICLE_VARIABLE = 0xA4
+
+_NEIGHBOUR_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID,
+                   _LANE_POSITION, _TYPE]
+_EGO_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID, _LANE_ID,
+             _LANE_POSITION, _LATERAL_LANE_POSITION, _DISTANCE]
+
+#: Speed-mode and lane-change-mode bit sets per safety mode (SUMO's TraCI docs).
+#: "sumo": all safe-speed checks (31); lane changes only on request, checked
+#: against the gaps of others (512), plus strategic changes that do not
+#: conflict with a request (1) so the ego is not stranded where its lane ends.
+#: "none": physical acceleration limits only (6) and requests executed as
+#: given (1 keeps the strategic changes), so collisions can happen.
+_SPEED_MODE = {"sumo": 31, "none": 6}
+_LANE_CHANGE_MODE = {"sumo": 513, "none": 1}
+#: SUMO driving the ego itself (the `sumo` baseline): its defaults.
+_SUMO_DRIVER_SPEED_MODE = 31
+_SUMO_DRIVER_LANE_CHANGE_MODE = 1621
+
+_labels = itertools.count()
+
+
+def sumo_version() -> str:
+    """SUMO's version string, e.g. '1.28.0', read from the pinned wheel."""
+    from importlib.metadata import version
+
+    return version("eclipse-sumo")
+
+
+@dataclass(frozen=True)
+class SumoConfig:
+    """Every SUMO option lanesim sets; nothing is left to SUMO's defaults silently."""
+
+    net_file: Path
+    route_files: tuple[Path, ...]
+    seed: int
+    step_length_s: float = 0.1
+    lane_change_duration_s: float = 2.0
+    #: Non-positive disables teleports (SUMO's convention); teleports are counted anyway.
+    time_to_teleport_s: float = -1.0
+    collision_action: str = "warn"
+    begin_s: float = 0.0
+    extra_args: tuple[str, ...] = ()
+
+    def args(self) -> list[str]:
+        return [
+            "--net-file", str(self.net_file),
+            "--route-files", ",".join(str(p) for p in self.route_files),
+            "--seed", str(int(self.seed)),
+            "--step-length", f"{self.step_length_s:g}",
+            "--lanechange.duration", f"{self.lane_change_duration_s:g}",
+            "--time-to-teleport", f"{self.time_to_teleport_s:g}",
+            "--collision.action", self.collision_action,
+            "--collision.check-junctions", "true",
+            "--begin", f"{self.begin_s:g}",
+            "--no-step-log", "true",
+            "--no-warnings", "true",
+            "--duration-log.disable", "true",
+            *self.extra_args,
+        ]
+
+
+@dataclass(frozen=True)
+class EgoState:
+    x_m: float  # front bumper centre, SUMO convention
+    y_m: float
+    angle_deg: float  # SUMO: 0 = north, clockwise
+    speed_mps: float
+    length_m: float
+    width_m: float
+    lane_index: int
+    lane_id: str
+    road_id: str
+    lane_pos_m: float
+    lateral_offset_m: float  # from the lane's centre line, positive = left
+    odometer_m: float
+    leader_id: str | None
+    leader_gap_m: float
+
+    @property
+    def centre_m(self) -> tuple[float, float]:
+        heading = math.radians(self.angle_deg)
+        return (self.x_m - math.sin(heading) * self.length_m / 2,
+                self.y_m - math.cos(heading) * self.length_m / 2)
+
+
+@dataclass(frozen=True)
+class Neighbours:
+    """Vehicles within the subscription range, ego excluded, as parallel arrays."""
+
+    ids: tuple[str, ...]
+    front_xy_m: np.ndarray  # (n, 2)
+    angle_deg: np.ndarray
+    speed_mps: np.ndarray
+    length_m: np.ndarray
+    width_m: np.ndarray
+    lane_index: np.ndarray
+    lane_pos_m: np.ndarray
+    road_ids: tuple[str, ...]
+    type_ids: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def centres_m(self) -> np.ndarray:
+        heading = np.radians(self.angle_deg)
+        half = self.length_m / 2
+        return self.front_xy_m - np.stack([np.sin(heading) * half, np.cos(heading) * half], 1)
+
+    @staticmethod
+    def empty() -> Neighbours:
+        z = np.zeros(0)
+        return Neighbours((), np.zeros((0, 2)), z, z, z, z, z.astype(int), z, (), ())
+
+
+@dataclass(frozen=True)
+class Collision:
+    other_id: str
+    kind: str  # SUMO's collision type: 'collision', 'side', 'frontal', 'junction', ...
+    ego_is_collider: bool
+
+
+@dataclass
+class Snapshot:
+    """What happened during one decision and where everyone is at its end."""
+
+    time_s: float
+    ego: EgoState | None
+    neighbours: Neighbours
+    collisions: list[Collision] = field(default_factory=list)
+    ego_teleported: bool = False
+    ego_arrived: bool = False
+
+
+class Simulation:
+    """Owns one SUMO run; start with :meth:`start`, reset with :meth:`start` again.
+
+    ``backend="libsumo"`` runs SUMO in this process; ``backend="traci"`` talks
+    to a SUMO (or, with ``gui=True``, sumo-gui) process over a socket.
+    """
+
+    def __init__(self, backend: Backend = "libsumo", gui: bool = False) -> None:
+        if backend not in ("libsumo", "traci"):
+            raise LanesimError("backend", f"unknown SUMO backend {backend!r}",
+                               "use 'libsumo' or 'traci'")
+        if gui and backend == "libsumo":
+            raise LanesimError("backend", "sumo-gui needs the TraCI backend",
+                               "pass backend='traci' with gui=True")
+        self.backend = backend
+        self.gui = gui
+        self._api = None  # libsumo module or a traci connection
+        self._traci_label: str | None = None
+        self._ego_id: str | None = None
+        self._context_range_m = 100.0
+        self.config: SumoConfig | None = None
+
+    # -- lifecycle -----------------------------------------------------------
+
+    @property
+    def running(self) -> bool:
+        return self._api is not None
+
+    def start(self, config: SumoConfig) -> None:
+        """Start SUMO, or reload the running one with a new configuration."""
+        self._ego_id = None
+        if self._api is not None:
+            self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
+            self.config = config
+            return
+        if self.backend == "libsumo":
+            import libsumo
+
+            if libsumo.simulation.isLoaded():
+                raise LanesimError(
+                    "libsumo", "a SUMO simulation is already running in this process",
+                    "libsumo allows one simulation per process (sumo#7694); close it "
+                    "first or use separate processes")
+            self._guard(lambda: libsumo.start([binary("sumo"), *config.args()]),
+                        "starting SUMO")
+            self._api = libsumo
+        else:
+            import traci
+
+            label = f"lanesim-{next(_labels)}"
+            cmd = [binary("sumo-gui" if self.gui else "sumo"), *config.args()]
+            if self.gui:
+                cmd += ["--start", "true", "--quit-on-end", "true"]
+            self._guard(lambda: traci.start(cmd, label=label), "starting SUMO")
+            self._api = traci.getConnection(label)
+            self._traci_label = label
+        self.config = config
+
+    def close(self) -> None:
+        """Close SUMO; calling it again, or before start, does nothing."""
+        api, self._api = self._api, None
+        self._ego_id = None
+        if api is None:
+            return
+        try:
+            api.close()
+        except Exception:  # already gone (SUMO ended or crashed): nothing left to close
+            pass
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _guard(self, call, doing: str):
+        """Run a SUMO call, turning SUMO's exceptions into SumoError with its message."""
+        try:
+            return call()
+        except LanesimError:
+            raise
+        except Exception as err:  # libsumo.TraCIException, traci.FatalTraCIError, ...
+            message = str(err).strip() or type(err).__name__
+            raise SumoError("sumo", f"{doing}: {message}",
+                            "see SUMO's message; check the network and route files") from err
+
+    @property
+    def api(self):
+        if self._api is None:
+            raise LanesimError("simulation", "SUMO is not running", "call start() first")
+        return self._api
+
+    # -- time ----------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        return float(self.api.simulation.getTime())
+
+    def advance(self, steps: int) -> Snapshot:
+        """Run ``steps`` SUMO steps, collecting collisions, teleports and arrival."""
+        api = self.api
+        ego = self._ego_id
+        collisions: list[Collision] = []
+        teleported = arrived = False
+        for _ in range(steps):
+            self._guard(api.simulationStep, "stepping SUMO")
+            if ego is None:
+                continue
+            for c in api.simulation.getCollisions():
+                if c.collider == ego or c.victim == ego:
+                    other = c.victim if c.collider == ego else c.collider
+                    collisions.append(Collision(other, c.type, c.collider == ego))
+            if ego in api.simulation.getStartingTeleportIDList():
+                teleported = True
+            if ego in api.simulation.getArrivedIDList():
+                arrived = True
+                break
+        return self.snapshot(collisions, teleported, arrived)
+
+    # -- ego -----------------------------------------------------------------
+
+    def add_ego(self, ego_id: str, route_edges: tuple[str, ...], type_id: str,
+                lane_index: int, depart_pos_m: float, context_range_m: float = 100.0,
+                max_wait_s: float = 120.0) -> Snapshot:
+        """Insert the ego and step until SUMO has placed it; then subscribe.
+
+        SUMO delays an insertion while the spot is occupied; waiting longer than
+        ``max_wait_s`` is an error (the scenario is too dense at that spot).
+        """
+        api = self.api
+        route_id = f"{ego_id}_route"
+        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding the ego route")
+        self._guard(
+            lambda: api.vehicle.add(ego_id, route_id, typeID=type_id, depart="now",
+                                    departLane=str(lane_index), departPos=f"{depart_pos_m:g}",
+                                    departSpeed="max"),
+            "adding the ego")
+        step_s = self.config.step_length_s if self.config else 0.1
+        for _ in range(int(max_wait_s / step_s) + 1):
+            self._guard(api.simulationStep, "stepping SUMO")
+            if ego_id in api.simulation.getDepartedIDList():
+                break
+        else:
+            raise SumoError("ego", f"SUMO could not insert the ego within {max_wait_s:g} s",
+                            "lower the traffic density or move the ego's depart position")
+        self._ego_id = ego_id
+        self._context_range_m = context_range_m
+        api.vehicle.subscribe(ego_id, _EGO_VARS)
+        api.vehicle.subscribeLeader(ego_id, context_range_m)
+        api.vehicle.subscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE, context_range_m,
+                                     _NEIGHBOUR_VARS)
+        return self.snapshot([], False, False)
+
+    def set_control(self, mode: SafetyMode | Literal["sumo_driver"]) -> None:
+        """Who decides: the agent with SUMO's safety checks, the agent alone, or SUMO."""
+        api, ego = self.api, self._require_ego()
+        if mode == "sumo_driver":
+            api.vehicle.setSpeedMode(ego, _SUMO_DRIVER_SPEED_MODE)
+            api.vehicle.setLaneChangeMode(ego, _SUMO_DRIVER_LANE_CHANGE_MODE)
+            api.vehicle.setSpeed(ego, -1)  # hand speed back to the car-following model
+            return
+        if mode not in _SPEED_MODE:
+            raise LanesimError("ego.safety", f"unknown safety mode {mode!r}",
+                               "use 'sumo' or 'none'")
+        api.vehicle.setSpeedMode(ego, _SPEED_MODE[mode])
+        api.vehicle.setLaneChangeMode(ego, _LANE_CHANGE_MODE[mode])
+
+    def set_target_speed(self, speed_mps: float) -> None:
+        self.api.vehicle.setSpeed(self._require_ego(), float(speed_mps))
+
+    def change_lane(self, direction: int, hold_s: float) -> None:
+        """Ask for a lane change left (+1) or right (-1); the request lasts ``hold_s``."""
+        self.api.vehicle.changeLaneRelative(self._require_ego(), int(direction), float(hold_s))
+
+    def _require_ego(self) -> str:
+        if self._ego_id is None:
+            raise LanesimError("simulation", "no ego vehicle", "call add_ego() first")
+        return self._ego_id
+
+    # -- reading -------------------------------------------------------------
+
+    def snapshot(self, collisions: list[Collision], teleported: bool,
+                 arrived: bool) -> Snapshot:
+        api, ego_id = self.api, self._ego_id
+        time_s = float(api.simulation.getTime())
+        if ego_id is None or arrived:
+            return Snapshot(time_s, None, Neighbours.empty(), collisions, teleported, arrived)
+        own = api.vehicle.getSubscriptionResults(ego_id)
+        if not own or _POSITION not in own:
+            # The ego left the network (or is mid-teleport): no state to read.
+            return Snapshot(time_s, None, Neighbours.empty(), collisions, teleported, arrived)
+        leader = own.get(_LEADER)
+        leader_id, leader_gap = (leader if leader and leader[0] else (None, math.inf))
+        x, y = own[_POSITION]
+        ego = EgoState(
+            x_m=x, y_m=y, angle_deg=own[_ANGLE], speed_mps=own[_SPEED],
+            length_m=own[_LENGTH], width_m=own[_WIDTH], lane_index=own[_LANE_INDEX],
+            lane_id=own[_LANE_ID], road_id=own[_ROAD_ID], lane_pos_m=own[_LANE_POSITION],
+            lateral_offset_m=own[_LATERAL_LANE_POSITION], odometer_m=own[_DISTANCE],
+            leader_id=leader_id, leader_gap_m=float(leader_gap),
+        )
+        context = api.vehicle.getContextSubscriptionResults(ego_id) or {}
+        context.pop(ego_id, None)
+        return Snapshot(time_s, ego, _neighbours(context), collisions, teleported, arrived)
+
+
+def _neighbours(context: dict) -> Neighbours:
+    if not context:
+        return Neighbours.empty()
+    ids = tuple(sorted(context))  # sorted: the same order on every run
+    rows = [context[i] for i in ids]
+    return Neighbours(
+        ids=ids,
+        front_xy_m=np.array([r[_POSITION] for r in rows], dtype=float),
+        angle_deg=np.array([r[_ANGLE] for r in rows], dtype=float),
+        speed_mps=np.array([r[_SPEED] for r in rows], dtype=float),
+        length_m=np.array([r[_LENGTH] for r in rows], dtype=float),
+        width_m=np.array([r[_WIDTH] for r in rows], dtype=float),
+        lane_index=np.array([r[_LANE_INDEX] for r in rows], dtype=int),
+        lane_pos_m=np.array([r[_LANE_POSITION] for r in rows], dtype=float),
+        road_ids=tuple(r[_ROAD_ID] for r in rows),
+        type_ids=tuple(r[_TYPE] for r in rows),
+    )
