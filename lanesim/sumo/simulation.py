@@ -199,7 +199,11 @@ class Simulation:
         """Start SUMO, or reload the running one with a new configuration."""
         self._ego_id = None
         if self._api is not None:
-            self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
+            try:
+                self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
+            except SumoError:
+                self.close()
+                raise
             self.config = config
             return
         if self.backend == "libsumo":
@@ -210,8 +214,12 @@ class Simulation:
                     "libsumo", "a SUMO simulation is already running in this process",
                     "libsumo allows one simulation per process (sumo#7694); close it "
                     "first or use separate processes")
-            self._guard(lambda: libsumo.start([binary("sumo"), *config.args()]),
-                        "starting SUMO")
+            try:
+                self._guard(lambda: libsumo.start([binary("sumo"), *config.args()]),
+                            "starting SUMO")
+            except SumoError:
+                _close_quietly(libsumo)  # a failed start can leave libsumo half-loaded
+                raise
             self._api = libsumo
         else:
             import traci
@@ -229,12 +237,8 @@ class Simulation:
         """Close SUMO; calling it again, or before start, does nothing."""
         api, self._api = self._api, None
         self._ego_id = None
-        if api is None:
-            return
-        try:
-            api.close()
-        except Exception:  # already gone (SUMO ended or crashed): nothing left to close
-            pass
+        if api is not None:
+            _close_quietly(api)
 
     def __enter__(self) -> Simulation:
         return self
@@ -371,6 +375,13 @@ class Simulation:
         context = api.vehicle.getContextSubscriptionResults(ego_id) or {}
         context.pop(ego_id, None)
         return Snapshot(time_s, ego, _neighbours(context), collisions, teleported, arrived)
+
+
+def _close_quietly(api) -> None:
+    try:
+        api.close()
+    except Exception:  # already gone (SUMO ended or crashed): nothing left to close
+        pass
 
 
 def _neighbours(context: dict) -> Neighbours:

@@ -1,0 +1,29 @@
+"""Shared fixtures: small real SUMO networks built with netconvert into tmp folders."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from lanesim.sumo import netconvert
+
+
+def build_straight_road(folder: Path, lanes: int = 3, length_m: float = 2000.0,
+                        speed_mps: float = 30.0, lane_width_m: float = 3.2) -> Path:
+    """A straight one-edge road 'e' from x=0 to x=length_m (heading east)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "r.nod.xml").write_text(
+        f'<nodes><node id="a" x="0" y="0"/><node id="b" x="{length_m}" y="0"/></nodes>')
+    (folder / "r.edg.xml").write_text(
+        f'<edges><edge id="e" from="a" to="b" numLanes="{lanes}" speed="{speed_mps}" '
+        f'width="{lane_width_m}"/></edges>')
+    net = folder / "r.net.xml"
+    netconvert(["-n", str(folder / "r.nod.xml"), "-e", str(folder / "r.edg.xml"),
+                "-o", str(net)], "test road")
+    return net
+
+
+@pytest.fixture(scope="session")
+def straight_net(tmp_path_factory) -> Path:
+    return build_straight_road(tmp_path_factory.mktemp("straight"))
