@@ -253,3 +253,13 @@ class RoadNetwork:
                                    "lane changes need at least 2 lanes somewhere")
             route = multi[0]
         return route
+
+    @cached_property
+    def lane_successors(self) -> dict[str, frozenset[str]]:
+        """Normal lane id → the normal lanes it connects to (through junctions)."""
+        successors: dict[str, frozenset[str]] = {}
+        for edge in self._net.getEdges(withInternal=False):
+            for lane in edge.getLanes():
+                successors[lane.getID()] = frozenset(
+                    c.getToLane().getID() for c in lane.getOutgoing())
+        return successors

@@ -27,3 +27,23 @@ def build_straight_road(folder: Path, lanes: int = 3, length_m: float = 2000.0,
 @pytest.fixture(scope="session")
 def straight_net(tmp_path_factory) -> Path:
     return build_straight_road(tmp_path_factory.mktemp("straight"))
+
+
+def build_lane_drop_road(folder: Path) -> Path:
+    """Edge 'a' (4 lanes, 1 km) joins edge 'b' (3 lanes, 1 km) heading east."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "d.nod.xml").write_text(
+        '<nodes><node id="n0" x="0" y="0"/><node id="n1" x="1000" y="0"/>'
+        '<node id="n2" x="2000" y="0"/></nodes>')
+    (folder / "d.edg.xml").write_text(
+        '<edges><edge id="a" from="n0" to="n1" numLanes="4" speed="30" width="3.2"/>'
+        '<edge id="b" from="n1" to="n2" numLanes="3" speed="30" width="3.2"/></edges>')
+    net = folder / "d.net.xml"
+    netconvert(["-n", str(folder / "d.nod.xml"), "-e", str(folder / "d.edg.xml"),
+                "-o", str(net)], "test road")
+    return net
+
+
+@pytest.fixture(scope="session")
+def lane_drop_net(tmp_path_factory) -> Path:
+    return build_lane_drop_road(tmp_path_factory.mktemp("lanedrop"))

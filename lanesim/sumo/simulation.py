@@ -48,9 +48,10 @@ _EGO_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID, 
 #: given (1 keeps the strategic changes), so collisions can happen.
 _SPEED_MODE = {"sumo": 31, "none": 6}
 _LANE_CHANGE_MODE = {"sumo": 513, "none": 1}
-#: SUMO driving the ego itself (the `sumo` baseline): its defaults.
-_SUMO_DRIVER_SPEED_MODE = 31
-_SUMO_DRIVER_LANE_CHANGE_MODE = 1621
+#: SUMO driving the ego itself (the `sumo` baseline): its default modes. The
+#: `keep_lane` baseline keeps SUMO's speed control but only the strategic lane
+#: changes a route forces (where its lane ends), none for speed or courtesy.
+_SUMO_DRIVER_LANE_CHANGE_MODE = {"sumo_driver": 1621, "sumo_keep_lane": 1}
 
 _labels = itertools.count()
 
@@ -198,6 +199,8 @@ class Simulation:
     def start(self, config: SumoConfig) -> None:
         """Start SUMO, or reload the running one with a new configuration."""
         self._ego_id = None
+        #: Vehicles SUMO has inserted since this start (the ego included).
+        self.departed_count = 0
         if self._api is not None:
             try:
                 self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
@@ -277,6 +280,7 @@ class Simulation:
         teleported = arrived = False
         for _ in range(steps):
             self._guard(api.simulationStep, "stepping SUMO")
+            self.departed_count += api.simulation.getDepartedNumber()
             if ego is None:
                 continue
             for c in api.simulation.getCollisions():
@@ -311,6 +315,7 @@ class Simulation:
         step_s = self.config.step_length_s if self.config else 0.1
         for _ in range(int(max_wait_s / step_s) + 1):
             self._guard(api.simulationStep, "stepping SUMO")
+            self.departed_count += api.simulation.getDepartedNumber()
             if ego_id in api.simulation.getDepartedIDList():
                 break
         else:
@@ -324,12 +329,12 @@ class Simulation:
                                      _NEIGHBOUR_VARS)
         return self.snapshot([], False, False)
 
-    def set_control(self, mode: SafetyMode | Literal["sumo_driver"]) -> None:
-        """Who decides: the agent with SUMO's safety checks, the agent alone, or SUMO."""
+    def set_control(self, mode: SafetyMode | Literal["sumo_driver", "sumo_keep_lane"]) -> None:
+        """Who decides: the agent with or without SUMO's safety checks, or SUMO itself."""
         api, ego = self.api, self._require_ego()
-        if mode == "sumo_driver":
-            api.vehicle.setSpeedMode(ego, _SUMO_DRIVER_SPEED_MODE)
-            api.vehicle.setLaneChangeMode(ego, _SUMO_DRIVER_LANE_CHANGE_MODE)
+        if mode in _SUMO_DRIVER_LANE_CHANGE_MODE:
+            api.vehicle.setSpeedMode(ego, _SPEED_MODE["sumo"])
+            api.vehicle.setLaneChangeMode(ego, _SUMO_DRIVER_LANE_CHANGE_MODE[mode])
             api.vehicle.setSpeed(ego, -1)  # hand speed back to the car-following model
             return
         if mode not in _SPEED_MODE:

@@ -1,0 +1,38 @@
+"""The discrete meta-actions, in highway-env's ``DiscreteMetaAction`` order.
+
+``0 LANE_LEFT, 1 IDLE, 2 LANE_RIGHT, 3 FASTER, 4 SLOWER``. FASTER/SLOWER move
+the ego's target speed by the scenario's step within [0, ego max speed]; a lane
+change asks SUMO for a manoeuvre to the neighbouring lane that takes
+``episode.lane_change_duration_s``. A lane change towards a lane that does not
+exist, or while one is in progress, is executed as IDLE and flagged.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+
+class Action(IntEnum):
+    LANE_LEFT = 0
+    IDLE = 1
+    LANE_RIGHT = 2
+    FASTER = 3
+    SLOWER = 4
+
+
+#: Lane-index direction of each lane-change action (SUMO: index 0 is rightmost).
+LANE_DIRECTION = {Action.LANE_LEFT: +1, Action.LANE_RIGHT: -1}
+
+
+def action_mask(lane_index: int, lane_count: int, lane_change_in_progress: bool,
+                target_speed_mps: float, max_speed_mps: float) -> np.ndarray:
+    """Which actions would do what they say right now (int8, 1 = possible)."""
+    mask = np.ones(len(Action), dtype=np.int8)
+    free = not lane_change_in_progress
+    mask[Action.LANE_LEFT] = free and lane_index + 1 < lane_count
+    mask[Action.LANE_RIGHT] = free and lane_index > 0
+    mask[Action.FASTER] = target_speed_mps < max_speed_mps - 1e-9
+    mask[Action.SLOWER] = target_speed_mps > 1e-9
+    return mask
