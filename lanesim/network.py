@@ -10,6 +10,7 @@ and column of the fault.
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -91,7 +92,9 @@ def check_xml(path: Path) -> None:
         ET.parse(path)
     except ET.ParseError as err:
         line, column = err.position
-        raise LanesimError(f"{path}:{line}:{column}", f"malformed XML: {err.msg}",
+        # expat ends its message with "line N, column M", already in `where`.
+        message = re.sub(r":? line \d+, column \d+$", "", str(err.msg))
+        raise LanesimError(f"{path}:{line}:{column}", f"malformed XML: {message}",
                            "fix the XML at that line") from None
 
 

@@ -51,3 +51,20 @@ def run_tool(name: str, args: list[str], where: str, cwd: Path | None = None) ->
 def netconvert(args: list[str], where: str, cwd: Path | None = None) -> str:
     """Run netconvert with the given arguments (see ``netconvert --help``)."""
     return run_tool("netconvert", args, where, cwd)
+
+
+def check_loads(net_path: Path) -> None:
+    """Load a network in ``sumo`` (no vehicles, one second); raise SumoError if it refuses."""
+    run_tool("sumo", ["--net-file", str(net_path), "--end", "1", "--no-step-log", "true",
+                      "--duration-log.disable", "true", "--no-warnings", "true"],
+             where=str(net_path))
+
+
+def netedit_command(net_path: Path) -> list[str]:
+    """The command line that opens ``net_path`` in the wheel's netedit."""
+    return [binary("netedit"), "--sumo-net-file", str(net_path)]
+
+
+def run_netedit(net_path: Path) -> int:
+    """Open netedit on ``net_path`` and wait until the user closes it; return its status."""
+    return subprocess.run(netedit_command(net_path), check=False).returncode
