@@ -1,0 +1,70 @@
+"""``lanesim run``: drive episodes of one scenario with one agent.
+
+Appends one KPI row per episode to ``OUT/episodes.csv``, prints a short table,
+and with ``--video`` writes the first episode's frames as ``OUT/episode0.mp4``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from tqdm import tqdm
+
+from lanesim.cli.common import format_table, non_negative_int, output_folder, positive_int
+from lanesim.errors import LanesimError
+
+TABLE_COLUMNS = ["agent", "seed", "episode", "avg_speed_kmh", "distance_m", "overtakes",
+                 "overtaken_by", "lane_changes", "collisions", "reason"]
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("run", help="run episodes of a scenario with one agent",
+                       description=__doc__)
+    p.add_argument("scenario", help="bundled name (highway3/dense) or a scenario .toml")
+    p.add_argument("--agent", default="sumo", help="sumo, keep_lane, random, dqn[:CKPT]")
+    p.add_argument("--episodes", type=positive_int, default=1)
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--out", type=Path, default=Path("runs/run"))
+    p.add_argument("--video", action="store_true", help="write the first episode as MP4")
+    p.add_argument("--video-fps", type=positive_int, default=8,
+                   help="frames per second of the video (one frame per decision)")
+    p.add_argument("--safety", choices=("sumo", "none"), help="override ego.safety")
+    p.add_argument("--backend", choices=("libsumo", "traci"), default="libsumo")
+    p.add_argument("--gui", action="store_true", help="watch in sumo-gui (TraCI backend)")
+    p.set_defaults(func=main)
+
+
+def main(options: argparse.Namespace) -> int:
+    from lanesim.env import HighwayEnv
+    from lanesim.registry import ego_driver_for, make_agent
+    from lanesim.runner import EpisodeLog, run_episode, write_video
+
+    if options.gui and options.backend != "traci":
+        raise LanesimError("--gui", "sumo-gui needs the TraCI backend", "add --backend traci")
+    if options.episodes > 1000:
+        raise LanesimError("--episodes", "at most 1000 episodes per seed", "use more seeds")
+    overrides = {"ego": {"safety": options.safety}} if options.safety else None
+    env = HighwayEnv(options.scenario, backend=options.backend, gui=options.gui,
+                     ego_driver=ego_driver_for(options.agent), overrides=overrides)
+    try:
+        policy = make_agent(options.agent, env.observation_space)
+        out = output_folder(options.out)
+        log = EpisodeLog(out / "episodes.csv")
+        rows = []
+        for episode in tqdm(range(options.episodes), desc=f"{options.agent} episodes",
+                            disable=options.quiet, unit="ep"):
+            frames = [] if options.video and episode == 0 else None
+            row = run_episode(env, policy, options.seed, episode, frames)
+            log.append([row])
+            rows.append(row)
+            if frames:
+                path = write_video(frames, out / "episode0.mp4", options.video_fps)
+                print(f"video: {path} ({len(frames)} frames, one per "
+                      f"{env.scenario.episode.decision_interval_s:g} s decision, "
+                      f"{options.video_fps} fps)")
+    finally:
+        env.close()
+    print(format_table(rows, TABLE_COLUMNS))
+    print(f"episodes: {log.path}")
+    return 0

@@ -1,0 +1,339 @@
+"""The lanesim Gymnasium environment: drive the ego through SUMO traffic.
+
+``HighwayEnv`` is registered as ``lanesim/Highway-v0`` (``highway3/dense``),
+``lanesim/HighwayCurved-v0``, ``lanesim/OnRamp-v0`` and ``lanesim/LaneDrop-v0``;
+any scenario file works with ``gymnasium.make("lanesim/Highway-v0",
+scenario="my/scenario.toml")``.
+
+**Action space** — ``Discrete(5)``, highway-env's ``DiscreteMetaAction`` order:
+
+===  ==========  ===========================================================
+ 0   LANE_LEFT   lane change to the left (takes ``lane_change_duration_s``)
+ 1   IDLE        keep lane and target speed
+ 2   LANE_RIGHT  lane change to the right
+ 3   FASTER      target speed + ``ego.speed_step_mps`` (at most ego max speed)
+ 4   SLOWER      target speed − ``ego.speed_step_mps`` (at least 0)
+===  ==========  ===========================================================
+
+Each action holds for ``episode.decision_interval_s`` (default 0.5 s = 5 SUMO
+steps of 0.1 s). A lane change to a lane that does not exist (or while one is in
+progress) is an IDLE, flagged ``info["invalid_action"]``; ``info["action_mask"]``
+says which actions are possible. With ``ego.safety = "sumo"`` SUMO's safe-speed
+and lane-change checks stay on: the ego never drives into a gap that is not
+there, and an unsafe lane change is refused (``info["refused"]``). With
+``"none"`` commands are executed as given (only the car's acceleration limits
+hold), so collisions happen and end the episode.
+
+**Observation space** — a ``Dict`` of the parts ``[observation]`` enables
+(see :mod:`lanesim.observations` for the table): ``image`` uint8 ``(stack, H,
+W)``, ``sensor`` float32 ``(stack, 360)``, ``ego`` float32 vector.
+
+**Rewards** — the sum of the terms in :mod:`lanesim.rewards` (speed, collision,
+lane change, lane centre, refused), each reported in ``info["reward_terms"]``.
+
+**Starting state** — SUMO starts with ``--seed`` = the ``reset`` seed (or one
+drawn from ``self.np_random``), background traffic runs ``traffic.warmup_s``,
+then the ego enters on its route at ``ego.depart_pos_m`` on ``ego.start_lane``
+(random lanes are drawn from ``self.np_random``) at the highest safe speed.
+
+**Episode end** — *terminated* on a collision (``reason="collision"``) or when
+the ego reaches its route's end (``"arrived"``); *truncated* at
+``episode.duration_s`` after the ego entered (``"timeout"``) or if SUMO
+teleports the ego (``"teleport"``). The final step's ``info["kpi"]`` is the
+episode's KPI row (:mod:`lanesim.kpi`).
+
+**Arguments** — ``scenario`` (bundled name, file path or :class:`Scenario`),
+``render_mode`` (``None`` or ``"rgb_array"``: the full-resolution RGB frame),
+``backend`` (``"libsumo"`` or ``"traci"``), ``gui`` (sumo-gui, TraCI only),
+``ego_driver`` (``"agent"``; ``"sumo"``: SUMO's Krauss + LC2013 drive the ego and
+actions are ignored; ``"sumo_keep_lane"``: SUMO's speed control, no
+discretionary lane changes), ``overrides`` (``{section: {key: value}}`` merged
+into the scenario).
+
+**Version history** — v0: first release.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import time
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+import lanesim
+from lanesim.actions import LANE_DIRECTION, Action, action_mask
+from lanesim.errors import LanesimError
+from lanesim.kpi import KpiTracker
+from lanesim.network import RoadNetwork
+from lanesim.observations import DecisionView, build_parts
+from lanesim.render import BirdsEyeRenderer, RenderOptions, observation_image
+from lanesim.rewards import TERMS, DecisionOutcome, reward_terms
+from lanesim.scenario import Scenario, load_scenario
+from lanesim.sensor import RaySensor
+from lanesim.sumo import EgoState, Simulation, Snapshot, SumoConfig, sumo_version
+from lanesim.traffic import EGO_TYPE_ID, ego_route, write_route_file
+
+EGO_ID = "ego"
+EGO_DRIVERS = ("agent", "sumo", "sumo_keep_lane")
+#: A lateral offset above this (m) means the ego is between lanes.
+_OFF_CENTRE_M = 0.05
+
+
+@lru_cache(maxsize=8)
+def _network(path: Path) -> RoadNetwork:
+    # Parsing a network takes a while; envs in one process share it.
+    return RoadNetwork(path)
+
+
+class HighwayEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, scenario: str | Path | Scenario = "highway3/dense",
+                 render_mode: str | None = None, backend: str = "libsumo",
+                 gui: bool = False, ego_driver: str = "agent",
+                 overrides: dict | None = None) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise LanesimError("render_mode", f"unsupported render mode {render_mode!r}",
+                               "use None or 'rgb_array'")
+        if ego_driver not in EGO_DRIVERS:
+            raise LanesimError("ego_driver", f"unknown ego driver {ego_driver!r}",
+                               f"use one of {', '.join(EGO_DRIVERS)}")
+        if isinstance(scenario, Scenario):
+            self.scenario = scenario.replace(**overrides) if overrides else scenario
+        else:
+            self.scenario = load_scenario(scenario, overrides)
+        sc = self.scenario
+        self.render_mode = render_mode
+        self.ego_driver = ego_driver
+        self.metadata = {**self.metadata,
+                         "render_fps": round(1.0 / sc.episode.decision_interval_s)}
+        self.network = _network(sc.network_file)
+        self.route = ego_route(sc, self.network)
+        obs = sc.observation
+        self.renderer = BirdsEyeRenderer(
+            self.network, RenderOptions(size_px=obs.render_size_px,
+                                        metres_per_pixel=obs.metres_per_pixel))
+        self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
+                                network=self.network)
+        self._parts = build_parts(obs, lambda f: observation_image(f, obs.image_size_px),
+                                  self.sensor)
+        if not self._parts:
+            raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
+                               "set at least one of image, sensor, ego to true")
+        self.observation_space = spaces.Dict({p.key: p.space() for p in self._parts})
+        self.action_space = spaces.Discrete(len(Action))
+        self._lane_width_m = {lane.id: lane.width_m for e in self.network.edges.values()
+                              for lane in e.lanes}
+        self._lane_width_m.update({lane.id: lane.width_m for lane in self.network.internal_lanes})
+        self._sim = Simulation(backend=backend, gui=gui)
+        self._folder: Path | None = None
+        self._route_file: Path | None = None
+        self._snap: Snapshot | None = None
+        self._ego: EgoState | None = None
+        self._frame: np.ndarray | None = None
+        self._done = True
+
+    # -- episode -------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        sc = self.scenario
+        self.sumo_seed = int(seed) if seed is not None else int(
+            self.np_random.integers(0, 2**31 - 1))
+        if self._route_file is None:
+            self._folder = Path(tempfile.mkdtemp(prefix="lanesim-"))
+            self._route_file = write_route_file(sc, self.network, self._folder)
+        self._wall_start = time.perf_counter()
+        self._sim.start(SumoConfig(
+            net_file=sc.network_file, route_files=(self._route_file,), seed=self.sumo_seed,
+            step_length_s=sc.episode.step_length_s,
+            lane_change_duration_s=sc.episode.lane_change_duration_s,
+            time_to_teleport_s=sc.episode.time_to_teleport_s))
+        warmup_steps = round(sc.traffic.warmup_s / sc.episode.step_length_s)
+        if warmup_steps:
+            self._sim.advance(warmup_steps)
+        first_edge = self.network.edges[self.route[0]]
+        if sc.ego.start_lane == "random":
+            lane = int(self.np_random.integers(0, first_edge.lane_count))
+        else:
+            lane = int(sc.ego.start_lane)
+            if lane >= first_edge.lane_count:
+                raise LanesimError(str(sc.source or sc.name),
+                                   f"ego.start_lane = {lane} but edge '{first_edge.id}' has "
+                                   f"{first_edge.lane_count} lanes", "use a smaller index")
+        depart = min(sc.ego.depart_pos_m, first_edge.length_m - 1.0)
+        snap = self._sim.add_ego(EGO_ID, self.route, EGO_TYPE_ID, lane, depart,
+                                 context_range_m=max(sc.observation.sensor_range_m, 100.0))
+        if self.ego_driver == "agent":
+            self._sim.set_control(sc.ego.safety)
+        elif self.ego_driver == "sumo":
+            self._sim.set_control("sumo_driver")
+        else:
+            self._sim.set_control("sumo_keep_lane")
+        self._snap, self._ego = snap, snap.ego
+        self.target_speed_mps = min(snap.ego.speed_mps, sc.ego.max_speed_mps)
+        if self.ego_driver == "agent":
+            self._sim.set_target_speed(self.target_speed_mps)
+        self._lane_count = first_edge.lane_count
+        self.kpi = KpiTracker(self.network, self.route)
+        self.kpi.start(snap)
+        self._steps = 0
+        self._return = 0.0
+        self._term_sums = dict.fromkeys(TERMS, 0.0)
+        self._done = False
+        view = self._view()
+        observation = {p.key: p.reset(view) for p in self._parts}
+        return observation, self._info(view, {})
+
+    def step(self, action):
+        if self._done:
+            raise LanesimError("env", "step() after the episode ended", "call reset() first")
+        if not self.action_space.contains(action):
+            raise LanesimError("env", f"action {action!r} is not in Discrete(5)",
+                               "use 0 LANE_LEFT, 1 IDLE, 2 LANE_RIGHT, 3 FASTER, 4 SLOWER")
+        sc = self.scenario
+        action = Action(int(action))
+        before = self._ego
+        flags = {"invalid_action": False, "refused": False, "lane_change_started": False}
+        direction = 0
+        if self.ego_driver == "agent":
+            mask = self._mask()
+            if action in LANE_DIRECTION:
+                if mask[action]:
+                    direction = LANE_DIRECTION[action]
+                    self._sim.change_lane(direction, sc.episode.decision_interval_s)
+                else:
+                    flags["invalid_action"] = True
+            elif action in (Action.FASTER, Action.SLOWER):
+                step = sc.ego.speed_step_mps if action == Action.FASTER else -sc.ego.speed_step_mps
+                self.target_speed_mps = float(np.clip(self.target_speed_mps + step, 0.0,
+                                                      sc.ego.max_speed_mps))
+                self._sim.set_target_speed(self.target_speed_mps)
+        snap = self._sim.advance(sc.steps_per_decision)
+        self._snap = snap
+        self._frame = None
+        if snap.ego is not None:
+            self._ego = snap.ego
+            if not snap.ego.road_id.startswith(":"):
+                self._lane_count = self.network.edges[snap.ego.road_id].lane_count \
+                    if snap.ego.road_id in self.network.edges else self._lane_count
+        self.kpi.update(snap)
+        self._steps += 1
+        ego = self._ego
+        if direction:
+            started = _lane_change_started(before, ego, direction)
+            flags["lane_change_started"] = started
+            flags["refused"] = not started
+        elif self.ego_driver != "agent":
+            flags["lane_change_started"] = (ego.lane_id != before.lane_id
+                                            and ego.road_id == before.road_id)
+        outcome = DecisionOutcome(
+            speed_mps=ego.speed_mps, max_speed_mps=sc.ego.max_speed_mps,
+            collided=bool(snap.collisions), lane_change_started=flags["lane_change_started"],
+            lane_centre_distance_m=abs(ego.lateral_offset_m),
+            request_refused=flags["refused"] or flags["invalid_action"])
+        terms = reward_terms(sc.reward, outcome)
+        reward = float(sum(terms.values()))
+        self._return += reward
+        for k, v in terms.items():
+            self._term_sums[k] += v
+
+        terminated = truncated = False
+        reason = None
+        if snap.collisions:
+            terminated, reason = True, "collision"
+        elif snap.ego_arrived:
+            terminated, reason = True, "arrived"
+        elif snap.ego_teleported:
+            truncated, reason = True, "teleport"
+        elif snap.ego is None:
+            truncated, reason = True, "error"  # the ego vanished without SUMO saying why
+        elif snap.time_s - self.kpi.start_time_s >= sc.episode.duration_s - 1e-9:
+            truncated, reason = True, "timeout"
+        view = self._view()
+        observation = {p.key: p.observe(view) for p in self._parts}
+        info = self._info(view, flags)
+        info["reward_terms"] = terms
+        if reason is not None:
+            self._done = True
+            info["reason"] = reason
+            info["kpi"] = self._kpi_row(reason)
+        return observation, reward, terminated, truncated, info
+
+    # -- helpers -------------------------------------------------------------
+
+    def _in_lane_change(self) -> bool:
+        return abs(self._ego.lateral_offset_m) > _OFF_CENTRE_M
+
+    def _mask(self) -> np.ndarray:
+        if self.ego_driver != "agent":
+            mask = np.zeros(len(Action), dtype=np.int8)
+            mask[Action.IDLE] = 1
+            return mask
+        return action_mask(self._ego.lane_index, self._lane_count, self._in_lane_change(),
+                           self.target_speed_mps, self.scenario.ego.max_speed_mps)
+
+    def _view(self) -> DecisionView:
+        return DecisionView(
+            snapshot=self._snap, ego=self._ego, target_speed_mps=self.target_speed_mps,
+            max_speed_mps=self.scenario.ego.max_speed_mps, lane_count=self._lane_count,
+            lane_width_m=self._lane_width_m.get(self._ego.lane_id, 3.2),
+            lane_change_in_progress=self._in_lane_change(), frame=self.frame)
+
+    @property
+    def vehicles_inserted(self) -> int:
+        """Vehicles SUMO inserted this episode, warm-up and ego included."""
+        return self._sim.departed_count
+
+    def frame(self) -> np.ndarray:
+        """The current full-resolution RGB frame, whatever the render mode (cached)."""
+        if self._frame is None:
+            self._frame = self.renderer.render(self._ego, self._snap.neighbours)
+        return self._frame
+
+    def _info(self, view: DecisionView, flags: dict) -> dict[str, Any]:
+        return {
+            "action_mask": self._mask(), "time_s": self._snap.time_s,
+            "speed_mps": self._ego.speed_mps, "target_speed_mps": self.target_speed_mps,
+            "lane_index": self._ego.lane_index, "sumo_seed": self.sumo_seed, **flags,
+        }
+
+    def _kpi_row(self, reason: str) -> dict[str, Any]:
+        row: dict[str, Any] = {"scenario": self.scenario.name, "seed": self.sumo_seed}
+        row.update(self.kpi.row())
+        row.update({
+            "reason": reason, "steps": self._steps,
+            "sim_time_s": round(self.kpi.elapsed_s, 6), "return": self._return,
+            **{f"reward_{k}": v for k, v in self._term_sums.items()},
+            "safety": self.scenario.ego.safety if self.ego_driver == "agent" else "sumo",
+            "wall_time_s": time.perf_counter() - self._wall_start,
+            "sumo_version": sumo_version(), "lanesim_version": lanesim.__version__,
+        })
+        return row
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._snap is None:
+            return None
+        return self.frame()
+
+    def close(self) -> None:
+        self._sim.close()
+        if self._folder is not None:
+            shutil.rmtree(self._folder, ignore_errors=True)
+            self._folder = self._route_file = None
+        self._done = True
+
+
+def _lane_change_started(before: EgoState, after: EgoState, direction: int) -> bool:
+    """Did the ego move sideways towards ``direction`` (+1 left) during the decision?"""
+    if after.road_id == before.road_id and after.lane_index != before.lane_index:
+        return True
+    moved = after.lateral_offset_m - before.lateral_offset_m
+    return math.copysign(1.0, moved) == direction and abs(moved) > _OFF_CENTRE_M

@@ -1,0 +1,98 @@
+"""Run a policy through episodes and collect their KPI rows.
+
+One function drives one episode (``run_episode``); the ``run`` CLI, the batch
+runner and evaluation all use it, so a KPI row means the same everywhere. Rows
+are appended to ``episodes.csv`` and flushed as each episode finishes, so a
+crash loses nothing that finished.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lanesim.env import HighwayEnv
+
+#: The KPI columns, in the order they are written (DESIGN.md §5).
+KEY_COLUMNS = ["scenario", "agent", "seed", "episode"]
+COLUMNS = KEY_COLUMNS + [
+    "avg_speed_mps", "avg_speed_kmh", "distance_m", "overtakes", "overtaken_by",
+    "lane_changes", "lane_changes_per_km", "collisions", "min_ttc_s", "reason", "steps",
+    "sim_time_s", "return", "reward_speed", "reward_collision", "reward_lane_change",
+    "reward_lane_centre", "reward_refused", "safety", "sumo_seed", "wall_time_s",
+    "sumo_version", "lanesim_version", "message",
+]
+MAX_EPISODES_PER_SEED = 1000
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The SUMO seed of episode ``episode`` of seed ``seed`` (distinct for each pair)."""
+    return seed * MAX_EPISODES_PER_SEED + episode
+
+
+def run_episode(env: HighwayEnv, policy, seed: int, episode: int,
+                frames: list[np.ndarray] | None = None) -> dict[str, Any]:
+    """Drive one episode; return its KPI row. Rendered frames go into ``frames``."""
+    sumo_seed = episode_seed(seed, episode)
+    policy.reset(sumo_seed)
+    obs, info = env.reset(seed=sumo_seed)
+    if frames is not None:
+        frames.append(env.frame())
+    while True:
+        action = policy.act(obs, info)
+        obs, _, terminated, truncated, info = env.step(action)
+        if frames is not None:
+            frames.append(env.frame())
+        if terminated or truncated:
+            break
+    kpi = dict(info["kpi"])
+    kpi["sumo_seed"] = kpi.pop("seed")
+    row = {"scenario": kpi.pop("scenario"), "agent": policy.name, "seed": seed,
+           "episode": episode, **kpi, "message": ""}
+    return row
+
+
+class EpisodeLog:
+    """``episodes.csv``: one row per finished episode, appended and flushed at once."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def done_keys(self) -> set[tuple]:
+        if not self.path.exists():
+            return set()
+        with self.path.open(newline="") as f:
+            return {(r["scenario"], r["agent"], int(r["seed"]), int(r["episode"]))
+                    for r in csv.DictReader(f)}
+
+    def append(self, rows: Iterable[dict[str, Any]]) -> None:
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        with self.path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+            if new:
+                writer.writeheader()
+            for row in rows:
+                writer.writerow(row)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    """Write RGB frames as an MP4 (H.264 via imageio-ffmpeg), or a GIF if asked."""
+    import imageio.v2 as imageio
+
+    tmp = path.with_name(f".{path.name}.part{path.suffix}")
+    if path.suffix.lower() == ".gif":
+        imageio.mimsave(tmp, frames, duration=1.0 / fps, loop=0)
+    else:
+        with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7,
+                                macro_block_size=16, format="FFMPEG") as writer:
+            for frame in frames:
+                writer.append_data(frame)
+    os.replace(tmp, path)
+    return path
