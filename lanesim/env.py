@@ -178,6 +178,7 @@ class HighwayEnv(gym.Env):
         else:
             self._sim.set_control("sumo_keep_lane")
         self._snap, self._ego = snap, snap.ego
+        self._frame = None
         self.target_speed_mps = min(snap.ego.speed_mps, sc.ego.max_speed_mps)
         if self.ego_driver == "agent":
             self._sim.set_target_speed(self.target_speed_mps)

@@ -1,0 +1,181 @@
+"""The Gymnasium environment against real SUMO."""
+
+from __future__ import annotations
+
+import hashlib
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import lanesim
+from lanesim.actions import Action
+from lanesim.env import HighwayEnv
+
+SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
+
+
+def short(**sections):
+    merged = {k: dict(v) for k, v in SHORT.items()}
+    for k, v in sections.items():
+        merged.setdefault(k, {}).update(v)
+    return merged
+
+
+@pytest.mark.parametrize("env_id", sorted(lanesim.ENV_IDS))
+def test_check_env_on_every_registered_env(env_id):
+    env = gym.make(env_id, overrides=short())
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("parts", [
+    {"image": True, "sensor": False, "ego": False},
+    {"image": False, "sensor": True, "ego": False},
+    {"image": True, "sensor": True, "ego": True},
+])
+def test_check_env_image_only_sensor_only_and_both(parts):
+    env = HighwayEnv("highway3/dense", overrides=short(observation=parts))
+    try:
+        check_env(env, skip_render_check=True)
+        assert set(env.observation_space.spaces) == {k for k, on in parts.items() if on}
+    finally:
+        env.close()
+
+
+def test_observation_shapes_and_dtypes():
+    env = HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short())
+    try:
+        obs, info = env.reset(seed=3)
+        assert obs["image"].shape == (4, 80, 80) and obs["image"].dtype == np.uint8
+        assert obs["sensor"].shape == (4, 360) and obs["sensor"].dtype == np.float32
+        assert obs["ego"].shape == (6,) and obs["ego"].dtype == np.float32
+        assert 0.0 <= obs["sensor"].min() and obs["sensor"].max() <= 1.0
+        frame = env.render()
+        assert frame.shape == (320, 320, 3) and frame.dtype == np.uint8
+        assert info["action_mask"].dtype == np.int8 and info["action_mask"][Action.IDLE] == 1
+    finally:
+        env.close()
+
+
+def run(env, seed, policy):
+    obs, info = env.reset(seed=seed)
+    digest = hashlib.sha256()
+    rows = []
+    for k in range(1000):
+        for key in sorted(obs):
+            digest.update(obs[key].tobytes())
+        obs, reward, terminated, truncated, info = env.step(policy(k, info))
+        if terminated or truncated:
+            rows.append({k: v for k, v in info["kpi"].items() if k != "wall_time_s"})
+            break
+    return digest.hexdigest(), rows
+
+
+def test_same_seed_same_observations_and_kpis():
+    def policy(k, info):
+        return [Action.FASTER, Action.LANE_LEFT, Action.IDLE, Action.LANE_RIGHT][k % 4]
+
+    env = HighwayEnv("highway3/dense", overrides=short())
+    try:
+        a = run(env, 11, policy)
+        b = run(env, 11, policy)
+        c = run(env, 12, policy)
+    finally:
+        env.close()
+    assert a == b
+    assert a[0] != c[0]
+
+
+def test_impossible_lane_change_is_idle_and_flagged():
+    env = HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 2}))
+    try:
+        _, info = env.reset(seed=0)
+        assert info["lane_index"] == 2 and info["action_mask"][Action.LANE_LEFT] == 0
+        _, _, _, _, info = env.step(Action.LANE_LEFT)
+        assert info["invalid_action"] and info["lane_index"] == 2
+        assert not info["lane_change_started"]
+        _, _, _, _, info = env.step(Action.LANE_RIGHT)
+        assert info["lane_change_started"] and not info["invalid_action"]
+        assert info["action_mask"][Action.LANE_LEFT] == 0  # a change is in progress
+    finally:
+        env.close()
+
+
+def test_lane_change_takes_visible_time():
+    env = HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 0}))
+    try:
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(Action.LANE_LEFT)
+        offsets, lanes = [], []
+        for _ in range(6):
+            obs, _, _, _, info = env.step(Action.IDLE)
+            offsets.append(env._ego.lateral_offset_m)
+            lanes.append(info["lane_index"])
+        # 2 s at 0.5 s per decision: the ego is between lanes for several decisions.
+        assert sum(abs(o) > 0.1 for o in offsets) >= 2
+        assert lanes[-1] == 1
+    finally:
+        env.close()
+
+
+def test_faster_and_slower_move_the_target_speed():
+    env = HighwayEnv("highway3/light", overrides=short())
+    try:
+        _, info = env.reset(seed=0)
+        start = info["target_speed_mps"]
+        _, _, _, _, info = env.step(Action.SLOWER)
+        assert info["target_speed_mps"] == pytest.approx(max(start - 2.0, 0.0))
+        for _ in range(19):  # the time limit is 20 decisions
+            _, _, term, trunc, info = env.step(Action.FASTER)
+        assert info["target_speed_mps"] == pytest.approx(36.1)
+        assert info["action_mask"][Action.FASTER] == 0
+    finally:
+        env.close()
+
+
+def test_reward_terms_are_reported_and_sum_to_the_reward():
+    env = HighwayEnv("highway3/light", overrides=short())
+    try:
+        env.reset(seed=0)
+        _, reward, _, _, info = env.step(Action.FASTER)
+        assert set(info["reward_terms"]) == {"speed", "collision", "lane_change",
+                                             "lane_centre", "refused"}
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        assert info["reward_terms"]["speed"] > 0 and info["reward_terms"]["lane_centre"] > 0
+    finally:
+        env.close()
+
+
+def test_timeout_truncates_with_a_kpi_row():
+    env = HighwayEnv("highway3/light", overrides=short())
+    try:
+        env.reset(seed=0)
+        for _ in range(100):
+            _, _, terminated, truncated, info = env.step(Action.IDLE)
+            if terminated or truncated:
+                break
+        assert truncated and not terminated
+        assert info["reason"] == "timeout"
+        assert info["kpi"]["sim_time_s"] == pytest.approx(10.0)
+        assert info["kpi"]["steps"] == 20
+    finally:
+        env.close()
+
+
+def test_async_vector_env_with_two_spawned_workers():
+    fns = [lambda i=i: HighwayEnv("highway3/light",
+                                  overrides=short(observation={"image": False}))
+           for i in range(2)]
+    envs = gym.vector.AsyncVectorEnv(fns, context="spawn")
+    try:
+        obs, infos = envs.reset(seed=[1, 2])
+        assert obs["sensor"].shape == (2, 4, 360)
+        for _ in range(25):  # past the 20-decision time limit: autoreset happens
+            obs, rewards, terms, truncs, infos = envs.step(np.array([1, 3]))
+        assert rewards.shape == (2,)
+    finally:
+        envs.close()
