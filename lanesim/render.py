@@ -1,0 +1,371 @@
+"""Bird's-eye frames of the ego's neighbourhood, drawn from the network's true geometry.
+
+:class:`BirdsEyeRenderer` turns an :class:`~lanesim.sumo.EgoState` and its
+:class:`~lanesim.sumo.Neighbours` into a full-resolution RGB frame: ego centred,
+ego heading up, road surface (normal and internal junction lanes, so merges and
+lane drops look continuous), lane markings dashed or solid as
+:attr:`RoadNetwork.boundaries <lanesim.network.RoadNetwork.boundaries>` says,
+and vehicles as oriented rectangles coloured by type with the ego highlighted.
+The road never changes, so it is rasterised once at render scale into
+world-aligned square tiles (built lazily, kept in a bounded LRU cache); a frame
+is one ``cv2.warpAffine`` out of the 2×2 mosaic of tiles under the view, plus
+the vehicles. Lane detection scores itself against the network's lanes through
+:meth:`BirdsEyeRenderer.world_to_pixel`, which is the frame's own transform.
+Pure numpy/OpenCV: no SUMO, no display.
+
+Pixel convention (OpenCV's): column ``u`` grows right, row ``v`` grows down,
+integer coordinates are pixel centres (``frame[v, u]``), and the ego's centre
+is at ``(W/2, H/2)``. A point ``f`` metres ahead of the ego's centre and ``s``
+metres to its right is at ``u = W/2 + s/mpp``, ``v = H/2 - f/mpp``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from lanesim.errors import LanesimError
+from lanesim.network import RoadNetwork, offset_polyline
+
+if TYPE_CHECKING:  # type hints only: the renderer never imports the SUMO backend
+    from lanesim.sumo.simulation import EgoState, Neighbours
+
+RGB = tuple[int, int, int]
+
+#: Fractional bits of the fixed-point coordinates handed to OpenCV's fill calls.
+_SHIFT = 4
+_ONE = 1 << _SHIFT
+#: (ahead, right) signs of a rectangle's corners, in drawing order.
+_CORNER_SIGNS = ((1, -1), (1, 1), (-1, 1), (-1, -1))
+
+
+def _heavy_vehicle_prefixes() -> dict[str, RGB]:
+    truck = (245, 170, 35)
+    return {"truck": truck, "bus": truck, "coach": truck, "trailer": truck,
+            "delivery": truck}
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """How a frame looks. Image augmentation (worn markings, noise, shadows) comes later."""
+
+    size_px: int = 320
+    """Frame side in pixels (frames are square)."""
+    metres_per_pixel: float = 0.3125
+    """Render scale; 0.3125 m/px shows 100 m × 100 m at 320 px."""
+    background_rgb: RGB = (92, 124, 78)
+    """Off-road ground."""
+    road_rgb: RGB = (58, 58, 62)
+    """Asphalt."""
+    marking_rgb: RGB = (238, 238, 238)
+    """Lane markings."""
+    car_rgb: RGB = (70, 140, 250)
+    """Any vehicle whose type id matches no entry of ``type_rgb``."""
+    type_rgb: Mapping[str, RGB] = field(default_factory=_heavy_vehicle_prefixes)
+    """Colour by vehicle type: a type id starting with a key (case-insensitive) gets its colour."""
+    ego_rgb: RGB = (235, 35, 35)
+    """The ego vehicle."""
+    marking_width_px: float = 2.0
+    """Marking width in pixels: true-to-scale markings (~0.15 m) would vanish at 0.3 m/px."""
+    dash_length_m: float = 3.0
+    """Painted part of a dashed marking, in world metres."""
+    dash_gap_m: float = 9.0
+    """Gap between dashes, in world metres."""
+    tile_cache_mb: float = 64.0
+    """Memory the cached road tiles may use (at least the 4 tiles of one view are kept)."""
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("size_px", self.size_px >= 8, "at least 8"),
+            ("metres_per_pixel", self.metres_per_pixel > 0, "positive"),
+            ("marking_width_px", self.marking_width_px > 0, "positive"),
+            ("dash_length_m", self.dash_length_m > 0, "positive"),
+            ("dash_gap_m", self.dash_gap_m >= 0, "zero or more"),
+            ("tile_cache_mb", self.tile_cache_mb > 0, "positive"),
+        ]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise LanesimError(f"render options: {name}",
+                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+        colours = {"background_rgb": self.background_rgb, "road_rgb": self.road_rgb,
+                   "marking_rgb": self.marking_rgb, "car_rgb": self.car_rgb,
+                   "ego_rgb": self.ego_rgb,
+                   **{f"type_rgb[{k!r}]": v for k, v in self.type_rgb.items()}}
+        for name, rgb in colours.items():
+            if len(rgb) != 3 or not all(0 <= int(c) <= 255 for c in rgb):
+                raise LanesimError(f"render options: {name}", f"bad colour {rgb!r}",
+                                   "give three integers 0-255 (R, G, B)")
+
+
+def _strip_polygon(centre_line: np.ndarray, width: float) -> np.ndarray:
+    """Outline of a band of ``width`` around a polyline: left side out, right side back."""
+    left = offset_polyline(centre_line, width / 2)
+    right = offset_polyline(centre_line, -width / 2)
+    return np.concatenate([left, right[::-1]])
+
+
+def _dash_pieces(points: np.ndarray, dash_m: float, gap_m: float) -> list[np.ndarray]:
+    """Cut a polyline into dashes; the pattern starts at the line's first point.
+
+    Phase from the line's own start ties the dashes to the world, so they scroll
+    with the road rather than sticking to the view.
+    """
+    seg_len = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg_len)])
+    total = float(arc[-1])
+    pieces = []
+    start = 0.0
+    while start < total:
+        end = min(start + dash_m, total)
+        inner = (arc > start) & (arc < end)
+        s = np.concatenate([[start], arc[inner], [end]])
+        pieces.append(np.stack([np.interp(s, arc, points[:, 0]),
+                                np.interp(s, arc, points[:, 1])], axis=1))
+        start += dash_m + gap_m
+    return pieces
+
+
+def _length_m(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
+
+
+def _bbox(polygon: np.ndarray) -> tuple[float, float, float, float]:
+    lo, hi = polygon.min(axis=0), polygon.max(axis=0)
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+class _PolygonSet:
+    """Polygons in global raster pixels with their bounding boxes, for per-tile culling."""
+
+    def __init__(self, polygons: list[np.ndarray]) -> None:
+        self.polygons = polygons
+        self.boxes = (np.array([_bbox(p) for p in polygons]) if polygons
+                      else np.zeros((0, 4)))
+
+    def within(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+        b = self.boxes
+        return np.flatnonzero((b[:, 0] <= x1) & (b[:, 2] >= x0) & (b[:, 1] <= y1)
+                              & (b[:, 3] >= y0))
+
+
+class BirdsEyeRenderer:
+    """Renders ego-centred, heading-up RGB frames of one network (see the module doc)."""
+
+    def __init__(self, network: RoadNetwork, options: RenderOptions | None = None) -> None:
+        self.network = network
+        self.options = options or RenderOptions()
+        opt = self.options
+        self.size_px = int(opt.size_px)
+        self.metres_per_pixel = float(opt.metres_per_pixel)
+        # A tile must hold the rotated view's bounding box (its diagonal at 45°) plus
+        # the interpolation margin, so that any view falls within a 2×2 block of tiles.
+        need_px = math.ceil(self.size_px * math.sqrt(2)) + 4
+        self.tile_px = 256 * math.ceil(need_px / 256)
+        tile_bytes = self.tile_px * self.tile_px * 3
+        self._max_tiles = max(4, int(opt.tile_cache_mb * 2**20 // tile_bytes))
+        self._tiles: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+        self._blank = np.empty((self.tile_px, self.tile_px, 3), np.uint8)
+        self._blank[:] = opt.background_rgb
+        self._blank.flags.writeable = False  # shared by every tile with no road on it
+        self._mosaic = np.empty((2 * self.tile_px, 2 * self.tile_px, 3), np.uint8)
+        self._mosaic_key: tuple[int, int] | None = None
+        self._road, self._markings = self._road_polygons()
+        self._type_colour: dict[str, RGB] = {}
+
+    @property
+    def cached_tile_count(self) -> int:
+        """Road tiles held in the cache now (bounded by ``options.tile_cache_mb``).
+
+        Tiles with no road on them are not stored: they all share one blank tile.
+        """
+        return len(self._tiles)
+
+    # -- transforms ----------------------------------------------------------
+
+    def world_to_pixel(self, points_xy_m: np.ndarray, ego: EgoState) -> np.ndarray:
+        """World points (n, 2) in metres → frame pixel coordinates (n, 2) as (u, v) floats.
+
+        The same transform the frame is drawn with: ``u`` right, ``v`` down,
+        integer values at pixel centres, the ego's centre at ``(W/2, H/2)``,
+        its heading up.
+        """
+        cx, cy = ego.centre_m
+        return self._to_pixel(np.asarray(points_xy_m, dtype=float), cx, cy,
+                              math.radians(ego.angle_deg))
+
+    def pixel_to_world(self, points_px: np.ndarray, ego: EgoState) -> np.ndarray:
+        """Inverse of :meth:`world_to_pixel`: (n, 2) pixel (u, v) → (n, 2) world metres."""
+        points_px = np.asarray(points_px, dtype=float).reshape(-1, 2)
+        cx, cy = ego.centre_m
+        heading = math.radians(ego.angle_deg)
+        sin, cos = math.sin(heading), math.cos(heading)
+        half = self.size_px / 2
+        right_m = (points_px[:, 0] - half) * self.metres_per_pixel
+        ahead_m = (half - points_px[:, 1]) * self.metres_per_pixel
+        # World = centre + right·(cos, -sin) + ahead·(sin, cos)  (SUMO: 0° north, clockwise).
+        return np.stack([cx + right_m * cos + ahead_m * sin,
+                         cy - right_m * sin + ahead_m * cos], axis=1)
+
+    def _to_pixel(self, xy: np.ndarray, cx: float, cy: float, heading: float) -> np.ndarray:
+        shape = xy.shape
+        xy = xy.reshape(-1, 2)
+        sin, cos = math.sin(heading), math.cos(heading)
+        dx, dy = xy[:, 0] - cx, xy[:, 1] - cy
+        half, ppm = self.size_px / 2, 1.0 / self.metres_per_pixel
+        u = half + (dx * cos - dy * sin) * ppm
+        v = half - (dx * sin + dy * cos) * ppm
+        return np.stack([u, v], axis=1).reshape(shape)
+
+    # -- the frame -----------------------------------------------------------
+
+    def render(self, ego: EgoState, neighbours: Neighbours | None = None) -> np.ndarray:
+        """The full-resolution RGB frame (size, size, 3) uint8 for this ego and its neighbours."""
+        size = self.size_px
+        cx, cy = ego.centre_m
+        heading = math.radians(ego.angle_deg)
+        sin, cos = math.sin(heading), math.cos(heading)
+        # Frame pixel (u, v) → global raster pixel (world x / mpp, -world y / mpp).
+        ppm, half = 1.0 / self.metres_per_pixel, size / 2
+        gx0 = cx * ppm - half * cos + half * sin
+        gy0 = -cy * ppm - half * sin - half * cos
+        corners_u = np.array([-1.0, size, -1.0, size])
+        corners_v = np.array([-1.0, -1.0, size, size])
+        gx = gx0 + corners_u * cos - corners_v * sin
+        gy = gy0 + corners_u * sin + corners_v * cos
+        key = (math.floor(gx.min() / self.tile_px), math.floor(gy.min() / self.tile_px))
+        mosaic = self._mosaic_at(key)
+        ox, oy = key[0] * self.tile_px, key[1] * self.tile_px
+        to_mosaic = np.array([[cos, -sin, gx0 - ox], [sin, cos, gy0 - oy]])
+        frame = cv2.warpAffine(mosaic, to_mosaic, (size, size),
+                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_CONSTANT,
+                               borderValue=self.options.background_rgb)
+        if neighbours is not None and len(neighbours):
+            self._draw_vehicles(frame, neighbours, cx, cy, heading)
+        self._draw_ego(frame, ego)
+        # Augmentation (a later issue) belongs here for per-frame effects (noise,
+        # brightness, shadows) and in _rasterise_tile for worn markings.
+        return frame
+
+    def _draw_vehicles(self, frame: np.ndarray, nb: Neighbours, cx: float, cy: float,
+                       heading: float) -> None:
+        ppm = 1.0 / self.metres_per_pixel
+        angle = np.radians(np.asarray(nb.angle_deg, dtype=float))
+        half_len_px = np.asarray(nb.length_m, dtype=float) * (ppm / 2)
+        half_wid_px = np.asarray(nb.width_m, dtype=float) * (ppm / 2)
+        # Everything in frame pixels: the vehicle's heading relative to the ego's
+        # gives its axes there (ahead = (sin, -cos), right = (cos, sin), v down).
+        rel = angle - heading
+        sin_rel, cos_rel = np.sin(rel), np.cos(rel)
+        front_px = self._to_pixel(np.asarray(nb.front_xy_m, dtype=float), cx, cy, heading)
+        quads = np.empty((len(angle), 4, 2))
+        ahead_u, ahead_v = sin_rel * half_len_px, -cos_rel * half_len_px
+        right_u, right_v = cos_rel * half_wid_px, sin_rel * half_wid_px
+        centre_u = front_px[:, 0] - ahead_u
+        centre_v = front_px[:, 1] - ahead_v
+        for k, (sa, sr) in enumerate(_CORNER_SIGNS):
+            quads[:, k, 0] = centre_u + sa * ahead_u + sr * right_u
+            quads[:, k, 1] = centre_v + sa * ahead_v + sr * right_v
+        fixed = np.rint(quads * _ONE).astype(np.int32)
+        colour_of = self._colour_of
+        for quad, type_id in zip(fixed, nb.type_ids, strict=True):
+            # One call per vehicle: a single fillPoly over overlapping vehicles
+            # (a collision) would cut holes where they overlap (even-odd fill).
+            cv2.fillConvexPoly(frame, quad, colour_of(type_id), cv2.LINE_AA, _SHIFT)
+
+    def _draw_ego(self, frame: np.ndarray, ego: EgoState) -> None:
+        # Heading up and centred by definition: an upright rectangle around (W/2, H/2).
+        half = self.size_px / 2
+        hl = ego.length_m / 2 / self.metres_per_pixel
+        hw = ego.width_m / 2 / self.metres_per_pixel
+        quad = np.array([[half - hw, half - hl], [half + hw, half - hl],
+                         [half + hw, half + hl], [half - hw, half + hl]])
+        cv2.fillConvexPoly(frame, np.rint(quad * _ONE).astype(np.int32),
+                           self.options.ego_rgb, cv2.LINE_AA, _SHIFT)
+
+    def _colour_of(self, type_id: str) -> RGB:
+        colour = self._type_colour.get(type_id)
+        if colour is None:
+            lowered = type_id.lower()
+            colour = next((rgb for prefix, rgb in self.options.type_rgb.items()
+                           if lowered.startswith(prefix.lower())), self.options.car_rgb)
+            self._type_colour[type_id] = colour
+        return colour
+
+    # -- the road layer --------------------------------------------------------
+
+    def _road_polygons(self) -> tuple[_PolygonSet, _PolygonSet]:
+        """Road surface and marking outlines in global raster pixels, computed once."""
+        opt, ppm = self.options, 1.0 / self.metres_per_pixel
+        flip = np.array([ppm, -ppm])  # world metres → global raster pixels (y down)
+        lanes = [lane for edge in self.network.edges.values() for lane in edge.lanes]
+        lanes += self.network.internal_lanes
+        # Internal lanes of straight-through junctions often have zero length: skip them.
+        road = [_strip_polygon(lane.shape, lane.width_m) * flip
+                for lane in lanes if lane.width_m > 0 and _length_m(lane.shape) > 1e-3]
+        width_m = opt.marking_width_px * self.metres_per_pixel
+        markings = []
+        for boundary in self.network.boundaries:
+            if _length_m(boundary.points) <= 1e-3:
+                continue
+            lines = (_dash_pieces(boundary.points, opt.dash_length_m, opt.dash_gap_m)
+                     if boundary.dashed else [boundary.points])
+            markings += [_strip_polygon(line, width_m) * flip for line in lines]
+        return _PolygonSet(road), _PolygonSet(markings)
+
+    def _mosaic_at(self, key: tuple[int, int]) -> np.ndarray:
+        """The 2×2 block of tiles whose top-left tile is ``key``; rebuilt only when it moves."""
+        if key != self._mosaic_key:
+            t = self.tile_px
+            for dj in (0, 1):
+                for di in (0, 1):
+                    self._mosaic[dj * t:(dj + 1) * t, di * t:(di + 1) * t] = \
+                        self._tile(key[0] + di, key[1] + dj)
+            self._mosaic_key = key
+        return self._mosaic
+
+    def _tile(self, ti: int, tj: int) -> np.ndarray:
+        tile = self._tiles.get((ti, tj))
+        if tile is not None:
+            self._tiles.move_to_end((ti, tj))
+            return tile
+        tile = self._rasterise_tile(ti, tj)
+        if tile is self._blank:
+            return tile  # finding that out is cheap; caching it would crowd out real tiles
+        self._tiles[(ti, tj)] = tile
+        if len(self._tiles) > self._max_tiles:
+            self._tiles.popitem(last=False)
+        return tile
+
+    def _rasterise_tile(self, ti: int, tj: int) -> np.ndarray:
+        t = self.tile_px
+        ox, oy = ti * t, tj * t
+        box = (ox - 2, oy - 2, ox + t + 2, oy + t + 2)
+        road, marks = self._road.within(*box), self._markings.within(*box)
+        if len(road) == 0 and len(marks) == 0:
+            return self._blank
+        tile = self._blank.copy()  # a plain memory copy: far quicker than filling RGB
+        origin = np.array([ox, oy], dtype=float)
+        # One fill call per polygon: lanes overlap at junctions, and a single call
+        # over several polygons fills even-odd, leaving holes where they overlap.
+        for i in road:
+            pts = np.rint((self._road.polygons[i] - origin) * _ONE).astype(np.int32)
+            cv2.fillPoly(tile, [pts], self.options.road_rgb, cv2.LINE_8, _SHIFT)
+        for i in marks:
+            pts = np.rint((self._markings.polygons[i] - origin) * _ONE).astype(np.int32)
+            cv2.fillPoly(tile, [pts], self.options.marking_rgb, cv2.LINE_AA, _SHIFT)
+        return tile
+
+
+def observation_image(frame_rgb: np.ndarray, size_px: int = 80) -> np.ndarray:
+    """The observation's grayscale image: the RGB frame averaged down to (size, size) uint8."""
+    gray = cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2GRAY)
+    if gray.shape[0] == size_px and gray.shape[1] == size_px:
+        return gray
+    return cv2.resize(gray, (size_px, size_px), interpolation=cv2.INTER_AREA)
