@@ -81,6 +81,7 @@ from lanesim.sumo import EgoState, Simulation, Snapshot, SumoConfig, sumo_versio
 from lanesim.traffic import EGO_TYPE_ID, ego_route, write_route_file
 
 EGO_ID = "ego"
+SUMO_SEED_RANGE = 2**31 - 1
 EGO_DRIVERS = ("agent", "sumo", "sumo_keep_lane")
 #: A lateral offset above this (m) means the ego is between lanes.
 _OFF_CENTRE_M = 0.05
@@ -145,8 +146,9 @@ class HighwayEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         sc = self.scenario
-        self.sumo_seed = int(seed) if seed is not None else int(
-            self.np_random.integers(0, 2**31 - 1))
+        # SUMO's --seed is a 32-bit int: larger seeds are folded into its range.
+        self.sumo_seed = int(seed) % SUMO_SEED_RANGE if seed is not None else int(
+            self.np_random.integers(0, SUMO_SEED_RANGE))
         if self._route_file is None:
             self._folder = Path(tempfile.mkdtemp(prefix="lanesim-"))
             self._route_file = write_route_file(sc, self.network, self._folder)

@@ -19,6 +19,10 @@ class LanesimError(Exception):
         self.hint = hint
         super().__init__(self.line())
 
+    def __reduce__(self):
+        # Picklable, so an error raised in a worker process reaches the parent intact.
+        return (type(self), (self.where, self.what, self.hint))
+
     def line(self) -> str:
         hint = f" ({self.hint})" if self.hint else ""
         return f"{self.where}: {self.what}{hint}"

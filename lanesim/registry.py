@@ -1,8 +1,16 @@
 """Agents by name, for the CLI and the batch runner.
 
-Specs: ``sumo``, ``keep_lane``, ``random``, ``dqn`` (the bundled checkpoint) and
-``dqn:<checkpoint>``. The ``agents`` package is imported only when an agent is
-made, so ``import lanesim`` never needs torch.
+Specs: ``sumo``, ``keep_lane``, ``random``, ``dqn`` (the bundled checkpoint),
+``dqn:<checkpoint>``, and ``python:<module>:<factory>`` for a user's own policy.
+The ``agents`` package is imported only when an agent is made, so ``import
+lanesim`` never needs torch.
+
+A user's policy (``python:my_pkg.policies:Cautious``) is an importable module and
+a callable in it; ``factory(observation_space)`` returns an object with
+``act(obs, info) -> int`` and ``reset(seed)`` (:class:`agents.base.Policy`). A
+``ego_driver`` attribute on the factory (default ``"agent"``) says who drives the
+ego. Batch workers are separate processes, so the module must be importable
+there too (installed, or on ``PYTHONPATH``).
 """
 
 from __future__ import annotations
@@ -21,15 +29,26 @@ AGENTS = {
 }
 
 
+#: The prefix of user-defined policies: ``python:<module>:<factory>``.
+USER_PREFIX = "python"
+
+
 def agent_names() -> list[str]:
     return sorted(AGENTS)
 
 
 def parse_spec(spec: str) -> tuple[str, str | None]:
     name, _, arg = spec.partition(":")
+    if name == USER_PREFIX:
+        module, sep, factory = arg.rpartition(":")
+        if not (sep and module and factory):
+            raise LanesimError(f"agent '{spec}'", "a user policy needs a module and a factory",
+                               "write python:MODULE:FACTORY, e.g. python:my_policies:Cautious")
+        return name, arg
     if name not in AGENTS:
         raise LanesimError(f"agent '{spec}'", "unknown agent",
-                           f"use one of {', '.join(agent_names())} (dqn:CHECKPOINT)")
+                           f"use one of {', '.join(agent_names())} (dqn:CHECKPOINT, "
+                           "python:MODULE:FACTORY)")
     if arg and name != "dqn":
         raise LanesimError(f"agent '{spec}'", f"agent '{name}' takes no argument",
                            f"write just '{name}'")
@@ -38,12 +57,48 @@ def parse_spec(spec: str) -> tuple[str, str | None]:
 
 def ego_driver_for(spec: str) -> str:
     """Who drives the ego for this agent: 'agent', or one of SUMO's drivers."""
-    return AGENTS[parse_spec(spec)[0]][1]
+    name, arg = parse_spec(spec)
+    if name == USER_PREFIX:
+        return getattr(_user_factory(spec, arg), "ego_driver", "agent")
+    return AGENTS[name][1]
+
+
+def _user_factory(spec: str, target: str):
+    module_name, _, factory_name = target.rpartition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as err:  # a user's module may fail in any way while importing
+        raise LanesimError(f"agent '{spec}'", f"cannot import module '{module_name}': {err}",
+                           "install it or put its folder on PYTHONPATH (workers import "
+                           "it too)") from None
+    factory = getattr(module, factory_name, None)
+    if not callable(factory):
+        raise LanesimError(f"agent '{spec}'",
+                           f"module '{module_name}' has no callable '{factory_name}'",
+                           "name a class or function that returns a policy")
+    return factory
+
+
+def agent_overrides(spec: str) -> dict:
+    """Scenario overrides an agent needs (a DQN: the observation it was trained on)."""
+    name, arg = parse_spec(spec)
+    if name != "dqn":
+        return {}
+    from agents.dqn import policy_overrides
+
+    return policy_overrides(arg)
 
 
 def make_agent(spec: str, observation_space=None):
     """A policy for ``spec``; learned agents check it against ``observation_space``."""
     name, arg = parse_spec(spec)
+    if name == USER_PREFIX:
+        agent = _user_factory(spec, arg)(observation_space)
+        if not (callable(getattr(agent, "act", None)) and callable(getattr(agent, "reset", None))):
+            raise LanesimError(f"agent '{spec}'", "the factory's policy lacks act() or reset()",
+                               "return an object with act(obs, info) -> int and reset(seed)")
+        agent.name = spec
+        return agent
     module_name, _, factory_name = AGENTS[name][0].partition(":")
     try:
         module = importlib.import_module(module_name)

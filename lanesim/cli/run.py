@@ -44,7 +44,11 @@ def main(options: argparse.Namespace) -> int:
         raise LanesimError("--gui", "sumo-gui needs the TraCI backend", "add --backend traci")
     if options.episodes > 1000:
         raise LanesimError("--episodes", "at most 1000 episodes per seed", "use more seeds")
-    overrides = {"ego": {"safety": options.safety}} if options.safety else None
+    from lanesim.registry import agent_overrides
+
+    overrides = agent_overrides(options.agent)
+    if options.safety:
+        overrides.setdefault("ego", {})["safety"] = options.safety
     env = HighwayEnv(options.scenario, backend=options.backend, gui=options.gui,
                      ego_driver=ego_driver_for(options.agent), overrides=overrides)
     try:

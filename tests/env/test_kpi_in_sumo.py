@@ -41,8 +41,8 @@ def test_sumo_driver_overtakes_one_slow_vehicle(straight_net, tmp_path):
     # A car at 10 m/s 100 m ahead in the ego's lane; SUMO's driver passes it on the left.
     row = drive(straight_net, tmp_path,
                 '<vehicle id="slow" type="slowcar" route="r" depart="0" departLane="0" '
-                'departPos="150" departSpeed="10"/>', ego_lane=0, control="sumo_driver", target_speed=None,
-                seconds=40)
+                'departPos="150" departSpeed="10"/>', ego_lane=0, control="sumo_driver",
+                target_speed=None, seconds=40)
     assert row["overtakes"] == 1
     assert row["overtaken_by"] == 0
     assert row["lane_changes"] >= 1

@@ -1,0 +1,718 @@
+"""Deep Q-learning for the lanesim ego: config → networks → replay → learner → loop.
+
+Read top to bottom, in the manner of CleanRL's ``dqn.py``:
+
+1. :class:`DQNConfig` — every hyperparameter, with a one-line docstring each;
+   :func:`seed_preset` gives the seed study's values.
+2. Networks — ``seed``: Nature-DQN convolutions on the image stack, an LSTM(512)
+   over the stacked sensor frames, concatenated into a dense 512 and the Q head
+   (optionally dueling); ``compact``: a small CPU-friendly version of the same
+   shape. Either works with image-only, sensor-only or both inputs (the ego
+   vector is always appended when the env provides it).
+3. :class:`ReplayMemory` — stores each frame once (uint8: images as they are,
+   sensor rays quantised to 1/255 of the range) per env stream and rebuilds the
+   stacks when sampling; an episode's first frame is repeated before its start,
+   as the env does at reset. Terminal and truncated transitions are kept apart:
+   the learner bootstraps through time limits, never through crashes.
+4. :class:`Learner` — Double DQN with a target network, Huber loss, gradient
+   clipping; also used by the distributed trainer, so the update exists once.
+5. :func:`train` — the loop: Observing (random actions fill the memory) →
+   Training (ε-greedy, linear ε schedule) → Testing (greedy episodes) →
+   Finished, with a progress bar, a CSV row per episode, a learning-curve PNG,
+   TensorBoard scalars when tensorboard is installed, and atomic checkpoints
+   holding everything needed to resume.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import random
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from lanesim.errors import LanesimError
+
+CHECKPOINT_NAME = "checkpoint.pt"
+BUNDLED_CHECKPOINT = Path(__file__).parent / "checkpoints" / "dqn_highway3_dense.pt"
+OBS_KINDS = ("image", "sensor", "both")
+
+
+# -- 1. configuration ----------------------------------------------------------
+
+
+@dataclass
+class DQNConfig:
+    """Hyperparameters of one training run."""
+
+    scenario: str = "highway3/dense"
+    """scenario the agent trains on (bundled name or TOML path)"""
+    obs: str = "both"
+    """inputs: 'image', 'sensor' or 'both' (plus the ego vector)"""
+    arch: str = "compact"
+    """network: 'seed' (Nature-DQN conv + LSTM 512) or 'compact' (CPU-friendly)"""
+    dueling: bool = False
+    """dueling value/advantage head"""
+    total_steps: int = 200_000
+    """environment steps (decisions) to train for, over all envs"""
+    num_envs: int = 1
+    """parallel environments (AsyncVectorEnv, spawn)"""
+    seed: int = 0
+    """seeds torch, numpy, exploration and the environments"""
+    buffer_size: int = 100_000
+    """replay memory capacity in transitions"""
+    learning_starts: int = 5_000
+    """Observing phase: random steps before the first update"""
+    train_frequency: int = 4
+    """env steps per gradient update"""
+    batch_size: int = 32
+    """transitions per gradient update"""
+    gamma: float = 0.99
+    """discount factor"""
+    learning_rate: float = 2.5e-4
+    """Adam learning rate"""
+    adam_eps: float = 1.5e-4
+    """Adam epsilon (the seed preset uses the seed study's 1e-2)"""
+    target_update_steps: int = 2_000
+    """env steps between target-network copies"""
+    epsilon_start: float = 1.0
+    """exploration rate at the start of training"""
+    epsilon_end: float = 0.1
+    """exploration rate at the end of the schedule"""
+    epsilon_fraction: float = 0.4
+    """fraction of total_steps over which ε falls linearly"""
+    max_grad_norm: float = 10.0
+    """gradient clipping (L2 norm)"""
+    checkpoint_every: int = 10_000
+    """env steps between checkpoints"""
+    test_episodes: int = 2
+    """greedy episodes in the Testing phase"""
+    safety: str = "sumo"
+    """ego safety mode while training ('sumo' or 'none')"""
+    freeze_conv: bool = False
+    """keep the image convolutions fixed (transfer learning)"""
+    torch_threads: int = 1
+    """torch intra-op threads (the envs need the other cores)"""
+
+    def validate(self) -> DQNConfig:
+        checks = [
+            (self.obs in OBS_KINDS, "obs", f"one of {', '.join(OBS_KINDS)}"),
+            (self.arch in ("seed", "compact"), "arch", "'seed' or 'compact'"),
+            (self.safety in ("sumo", "none"), "safety", "'sumo' or 'none'"),
+            (self.total_steps >= 1, "total_steps", "at least 1"),
+            (self.num_envs >= 1, "num_envs", "at least 1"),
+            (self.batch_size >= 1, "batch_size", "at least 1"),
+            (self.buffer_size >= self.batch_size, "buffer_size", "at least batch_size"),
+            (0 < self.gamma <= 1, "gamma", "in (0, 1]"),
+            (0 <= self.epsilon_end <= self.epsilon_start <= 1, "epsilon", "0 ≤ end ≤ start ≤ 1"),
+            (0 < self.epsilon_fraction <= 1, "epsilon_fraction", "in (0, 1]"),
+            (self.train_frequency >= 1, "train_frequency", "at least 1"),
+        ]
+        for ok, key, allowed in checks:
+            if not ok:
+                raise LanesimError("train", f"{key} = {getattr(self, key, '?')!r} is not allowed",
+                                   f"{key} must be {allowed}")
+        return self
+
+
+def seed_preset(**changes) -> DQNConfig:
+    """The seed study's values: replay 100k, 50k observing, target every 10k, ..."""
+    base = dict(arch="seed", buffer_size=100_000, learning_starts=50_000,
+                target_update_steps=10_000, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
+                adam_eps=1e-2, epsilon_start=1.0, epsilon_end=0.1)
+    base.update(changes)
+    return DQNConfig(**base)
+
+
+def linear_epsilon(cfg: DQNConfig, step: int) -> float:
+    """ε at ``step``: start → end over epsilon_fraction of training, then flat."""
+    span = max(1, int(cfg.epsilon_fraction * cfg.total_steps))
+    progress = min(1.0, max(0, step - cfg.learning_starts) / span)
+    return cfg.epsilon_start + progress * (cfg.epsilon_end - cfg.epsilon_start)
+
+
+def scenario_overrides(cfg: DQNConfig) -> dict:
+    """The env settings a config needs: which observation parts, which safety mode."""
+    return {"observation": {"image": cfg.obs in ("image", "both"),
+                            "sensor": cfg.obs in ("sensor", "both"), "ego": True},
+            "ego": {"safety": cfg.safety}}
+
+
+def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
+    """What a checkpoint must match: each observation key's shape and dtype."""
+    return {k: [list(s.shape), str(s.dtype)] for k, s in space.spaces.items()}
+
+
+# -- 2. networks -----------------------------------------------------------------
+
+
+class QNetwork(nn.Module):
+    """Image branch + sensor branch + ego vector → dense → Q values (or dueling)."""
+
+    def __init__(self, signature: dict[str, list], n_actions: int, arch: str = "compact",
+                 dueling: bool = False) -> None:
+        super().__init__()
+        self.keys = sorted(signature)
+        self.arch, self.dueling = arch, dueling
+        width = 0
+        self.conv: nn.Module | None = None
+        if "image" in signature:
+            stack, h, w = signature["image"][0]
+            if arch == "seed":  # Nature DQN (Mnih et al. 2015)
+                self.conv = nn.Sequential(
+                    nn.Conv2d(stack, 32, 8, 4), nn.ReLU(), nn.Conv2d(32, 64, 4, 2), nn.ReLU(),
+                    nn.Conv2d(64, 64, 3, 1), nn.ReLU(), nn.Flatten())
+            else:
+                self.conv = nn.Sequential(
+                    nn.Conv2d(stack, 16, 8, 4), nn.ReLU(), nn.Conv2d(16, 32, 4, 2), nn.ReLU(),
+                    nn.Flatten())
+            with torch.no_grad():
+                width += self.conv(torch.zeros(1, stack, h, w)).shape[1]
+        self.sensor_rnn: nn.LSTM | None = None
+        self.sensor_mlp: nn.Module | None = None
+        if "sensor" in signature:
+            stack, rays = signature["sensor"][0]
+            if arch == "seed":  # an LSTM over the stacked sensor frames, as in the seed
+                self.sensor_rnn = nn.LSTM(rays, 512, batch_first=True)
+                width += 512
+            else:
+                self.sensor_mlp = nn.Sequential(nn.Flatten(), nn.Linear(stack * rays, 256),
+                                                nn.ReLU())
+                width += 256
+        if "ego" in signature:
+            width += signature["ego"][0][0]
+        hidden = 512 if arch == "seed" else 256
+        self.body = nn.Sequential(nn.Linear(width, hidden), nn.ReLU())
+        if dueling:
+            self.value = nn.Linear(hidden, 1)
+            self.advantage = nn.Linear(hidden, n_actions)
+        else:
+            self.head = nn.Linear(hidden, n_actions)
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        features = []
+        if self.conv is not None:
+            features.append(self.conv(obs["image"].float() / 255.0))
+        if self.sensor_rnn is not None:
+            _, (h, _) = self.sensor_rnn(obs["sensor"].float())
+            features.append(h[-1])
+        elif self.sensor_mlp is not None:
+            features.append(self.sensor_mlp(obs["sensor"].float()))
+        if "ego" in obs and "ego" in self.keys:
+            features.append(obs["ego"].float())
+        z = self.body(torch.cat(features, dim=1))
+        if self.dueling:
+            adv = self.advantage(z)
+            return self.value(z) + adv - adv.mean(dim=1, keepdim=True)
+        return self.head(z)
+
+
+# -- 3. replay memory ------------------------------------------------------------
+
+
+class ReplayMemory:
+    """Frames stored once per env stream; stacks rebuilt on sampling.
+
+    Slot ``i`` of a stream holds the newest frame of observation ``o_i``, the
+    ego vector, whether ``o_i`` starts an episode, and — once the next
+    observation arrived — the action, reward and end flags of ``o_i → o_{i+1}``.
+    A final observation of an episode gets a slot with no transition; the next
+    episode starts in the slot after it.
+    """
+
+    def __init__(self, capacity: int, signature: dict[str, list], streams: int = 1) -> None:
+        self.streams = streams
+        self.size = max(2, capacity // streams)
+        self.stack = {k: signature[k][0][0] for k in ("image", "sensor") if k in signature}
+        self.frames: dict[str, np.ndarray] = {}
+        if "image" in signature:
+            _, h, w = signature["image"][0]
+            self.frames["image"] = np.zeros((streams, self.size, h, w), np.uint8)
+        if "sensor" in signature:
+            self.frames["sensor"] = np.zeros((streams, self.size, signature["sensor"][0][1]),
+                                             np.uint8)
+        self.ego = (np.zeros((streams, self.size, signature["ego"][0][0]), np.float32)
+                    if "ego" in signature else None)
+        self.first = np.zeros((streams, self.size), bool)
+        self.has_transition = np.zeros((streams, self.size), bool)
+        self.action = np.zeros((streams, self.size), np.int64)
+        self.reward = np.zeros((streams, self.size), np.float32)
+        self.terminated = np.zeros((streams, self.size), bool)
+        self.written = np.zeros((streams, self.size), bool)
+        self.cursor = np.zeros(streams, np.int64)  # next slot to write
+        self.current = np.full(streams, -1, np.int64)  # slot of the latest observation
+        self.count = 0
+
+    def bytes_per_transition(self) -> float:
+        arrays = [*self.frames.values(), self.first, self.has_transition, self.action,
+                  self.reward, self.terminated, self.written]
+        if self.ego is not None:
+            arrays.append(self.ego)
+        return sum(a.nbytes for a in arrays) / (self.streams * self.size)
+
+    def add_observation(self, stream: int, obs: dict[str, np.ndarray], first: bool) -> None:
+        """Store the newest frame of ``obs`` (a single env's observation)."""
+        i = int(self.cursor[stream])
+        if "image" in self.frames:
+            self.frames["image"][stream, i] = obs["image"][-1]
+        if "sensor" in self.frames:
+            self.frames["sensor"][stream, i] = np.rint(obs["sensor"][-1] * 255)
+        if self.ego is not None:
+            self.ego[stream, i] = obs["ego"]
+        self.first[stream, i] = first
+        self.has_transition[stream, i] = False
+        self.written[stream, i] = True
+        self.current[stream] = i
+        self.cursor[stream] = (i + 1) % self.size
+
+    def add_transition(self, stream: int, action: int, reward: float, terminated: bool,
+                       next_obs: dict[str, np.ndarray]) -> None:
+        """Record ``o → next_obs`` for the stream's latest observation, then store next_obs."""
+        i = int(self.current[stream])
+        self.action[stream, i] = action
+        self.reward[stream, i] = reward
+        self.terminated[stream, i] = terminated
+        self.add_observation(stream, next_obs, first=False)
+        self.has_transition[stream, i] = True
+        self.count = min(self.count + 1, self.streams * self.size)
+
+    def _valid(self, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
+        nxt = (index + 1) % self.size
+        # The next slot must hold o_{i+1}: written, not a new episode's start, not the
+        # slot about to be overwritten (the cursor).
+        return (self.has_transition[stream, index] & self.written[stream, nxt]
+                & ~self.first[stream, nxt] & (nxt != self.cursor[stream]))
+
+    def _stacked(self, key: str, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
+        depth = self.stack[key]
+        frames = self.frames[key]
+        out = np.empty((len(index), depth, *frames.shape[2:]), frames.dtype)
+        idx = index.copy()
+        started = np.zeros(len(index), bool)  # reached this episode's first frame
+        for k in range(depth - 1, -1, -1):
+            out[:, k] = frames[stream, idx]
+            started |= self.first[stream, idx]
+            back = (idx - 1) % self.size
+            # Before an episode's first frame, or where older frames were overwritten
+            # (``idx`` is the oldest slot, the cursor), the stack repeats that frame.
+            blocked = started | ~self.written[stream, back] | (idx == self.cursor[stream])
+            idx = np.where(blocked, idx, back)
+        return out
+
+    def _obs(self, stream: np.ndarray, index: np.ndarray) -> dict[str, np.ndarray]:
+        obs = {}
+        if "image" in self.frames:
+            obs["image"] = self._stacked("image", stream, index)
+        if "sensor" in self.frames:
+            obs["sensor"] = self._stacked("sensor", stream, index).astype(np.float32) / 255.0
+        if self.ego is not None:
+            obs["ego"] = self.ego[stream, index]
+        return obs
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:
+        streams = np.empty(0, np.int64)
+        index = np.empty(0, np.int64)
+        while len(index) < batch_size:
+            s = rng.integers(0, self.streams, batch_size * 2)
+            i = rng.integers(0, self.size, batch_size * 2)
+            ok = self._valid(s, i)
+            streams, index = np.concatenate([streams, s[ok]]), np.concatenate([index, i[ok]])
+        streams, index = streams[:batch_size], index[:batch_size]
+        nxt = (index + 1) % self.size
+        return {"obs": self._obs(streams, index), "next_obs": self._obs(streams, nxt),
+                "action": self.action[streams, index], "reward": self.reward[streams, index],
+                "terminated": self.terminated[streams, index]}
+
+
+# -- 4. learner --------------------------------------------------------------------
+
+
+def to_tensors(obs: dict[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
+
+
+def double_dqn_targets(online: nn.Module, target: nn.Module, batch: dict[str, Any],
+                       gamma: float, device: torch.device) -> torch.Tensor:
+    """y = r + γ·(1 − terminated)·Q_target(s', argmax_a Q_online(s', a)).
+
+    Truncated transitions (time limit) are not terminal: they bootstrap.
+    """
+    with torch.no_grad():
+        next_obs = to_tensors(batch["next_obs"], device)
+        best = online(next_obs).argmax(dim=1, keepdim=True)
+        next_q = target(next_obs).gather(1, best).squeeze(1)
+        reward = torch.as_tensor(batch["reward"], device=device)
+        done = torch.as_tensor(batch["terminated"], device=device, dtype=torch.float32)
+        return reward + gamma * (1.0 - done) * next_q
+
+
+class Learner:
+    """Online and target networks, optimiser, and one Double-DQN update."""
+
+    def __init__(self, cfg: DQNConfig, signature: dict[str, list], n_actions: int,
+                 device: str = "cpu") -> None:
+        self.cfg = cfg
+        self.device = torch.device(device)
+        self.online = QNetwork(signature, n_actions, cfg.arch, cfg.dueling).to(self.device)
+        self.target = QNetwork(signature, n_actions, cfg.arch, cfg.dueling).to(self.device)
+        self.target.load_state_dict(self.online.state_dict())
+        self.optimizer = torch.optim.Adam(self._trainable(), lr=cfg.learning_rate,
+                                          eps=cfg.adam_eps)
+        self.updates = 0
+
+    def _trainable(self):
+        for name, p in self.online.named_parameters():
+            if self.cfg.freeze_conv and name.startswith("conv."):
+                p.requires_grad_(False)
+                continue
+            yield p
+
+    def update(self, batch: dict[str, Any]) -> float:
+        y = double_dqn_targets(self.online, self.target, batch, self.cfg.gamma, self.device)
+        q = self.online(to_tensors(batch["obs"], self.device))
+        action = torch.as_tensor(batch["action"], device=self.device).unsqueeze(1)
+        loss = F.smooth_l1_loss(q.gather(1, action).squeeze(1), y)  # Huber
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.max_grad_norm)
+        self.optimizer.step()
+        self.updates += 1
+        return float(loss.item())
+
+    def sync_target(self) -> None:
+        self.target.load_state_dict(self.online.state_dict())
+
+    def act(self, obs: dict[str, np.ndarray], mask: np.ndarray | None) -> np.ndarray:
+        """Greedy actions for a batch of observations, impossible actions excluded."""
+        with torch.no_grad():
+            q = self.online(to_tensors(obs, self.device)).cpu().numpy()
+        if mask is not None:
+            q = np.where(np.asarray(mask, bool), q, -np.inf)
+        return q.argmax(axis=1)
+
+
+# -- checkpoints -------------------------------------------------------------------
+
+
+def save_checkpoint(path: Path, learner: Learner, cfg: DQNConfig, signature: dict,
+                    step: int, episode: int, epsilon: float, rng: np.random.Generator,
+                    n_actions: int) -> Path:
+    """Write atomically: a temp file in the same folder, then rename."""
+    state = {
+        "format": "lanesim-dqn-1", "config": dataclasses.asdict(cfg),
+        "observation_signature": signature, "n_actions": n_actions,
+        "online": learner.online.state_dict(), "target": learner.target.state_dict(),
+        "optimizer": learner.optimizer.state_dict(), "updates": learner.updates,
+        "step": step, "episode": episode, "epsilon": epsilon,
+        "rng": {"numpy": rng.bit_generator.state, "python": random.getstate(),
+                "torch": torch.get_rng_state()},
+    }
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT_NAME
+    if not path.is_file():
+        raise LanesimError(path, "no such checkpoint", "give a checkpoint.pt or its folder")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:
+        raise LanesimError(path, f"not a lanesim checkpoint ({type(err).__name__})",
+                           "give a file written by 'lanesim train'") from None
+    if not isinstance(state, dict) or state.get("format") != "lanesim-dqn-1":
+        raise LanesimError(path, "not a lanesim checkpoint",
+                           "give a file written by 'lanesim train'")
+    state["path"] = path
+    return state
+
+
+def check_signature(state: dict, space: gym.spaces.Dict, where: str) -> None:
+    """Refuse a checkpoint whose inputs the env does not provide in the same shape."""
+    wanted = state["observation_signature"]
+    have = space_signature(space)
+    for key, (shape, dtype) in wanted.items():
+        if key not in have:
+            raise LanesimError(where, f"checkpoint needs observation '{key}' that the env "
+                               "does not provide", f"enable [observation] {key} = true")
+        if have[key] != [shape, dtype]:
+            raise LanesimError(where, f"checkpoint expects '{key}' of shape {tuple(shape)} "
+                               f"{dtype}, the env gives {tuple(have[key][0])} {have[key][1]}",
+                               "use a scenario with the observation the model was trained on")
+
+
+# -- the policy for evaluation --------------------------------------------------------
+
+
+class DQNPolicy:
+    """Greedy policy from a checkpoint, for `lanesim eval` and batches."""
+
+    ego_driver = "agent"
+
+    def __init__(self, state: dict, name: str) -> None:
+        self.name = name
+        cfg = DQNConfig(**state["config"])
+        self.signature = state["observation_signature"]
+        self.net = QNetwork(self.signature, state["n_actions"], cfg.arch, cfg.dueling)
+        self.net.load_state_dict(state["online"])
+        self.net.eval()
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act(self, obs: dict[str, np.ndarray], info: dict | None = None) -> int:
+        batch = {k: torch.as_tensor(obs[k][None]) for k in self.signature}
+        with torch.no_grad():
+            q = self.net(batch)[0].numpy()
+        mask = (info or {}).get("action_mask")
+        if mask is not None:
+            q = np.where(np.asarray(mask, bool), q, -np.inf)
+        return int(q.argmax())
+
+
+def load_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | None):
+    """Registry factory for ``dqn`` (the bundled model) and ``dqn:<checkpoint>``."""
+    path = Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT
+    state = load_checkpoint(path)
+    name = f"dqn:{checkpoint}" if checkpoint else "dqn"
+    if observation_space is not None:
+        check_signature(state, observation_space, f"agent '{name}'")
+    return DQNPolicy(state, name)
+
+
+def policy_overrides(checkpoint: str | None) -> dict:
+    """The env settings a checkpoint was trained with (observation parts, safety)."""
+    state = load_checkpoint(Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT)
+    cfg = DQNConfig(**state["config"])
+    return {"observation": scenario_overrides(cfg)["observation"]}
+
+
+# -- 5. the training loop ----------------------------------------------------------------
+
+
+def make_env(scenario: str, overrides: dict):
+    """A thunk for the vector env (CleanRL's make_env): the agent never sees libsumo."""
+    def thunk():
+        from lanesim.env import HighwayEnv
+
+        return HighwayEnv(scenario, overrides=overrides)
+    return thunk
+
+
+def _single(obs: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
+    return {key: value[k] for key, value in obs.items()}
+
+
+class TrainingLog:
+    """``training.csv``: one row per finished episode; plus the learning curve PNG."""
+
+    FIELDS = ["step", "episode", "return", "avg_speed_kmh", "distance_m", "overtakes",
+              "lane_changes", "collisions", "reason", "epsilon", "loss", "steps_per_s",
+              "updates_per_s", "phase"]
+
+    def __init__(self, folder: Path, resume: bool) -> None:
+        self.path = folder / "training.csv"
+        self.folder = folder
+        if not resume or not self.path.exists():
+            with self.path.open("w", newline="") as f:
+                csv.DictWriter(f, fieldnames=self.FIELDS).writeheader()
+        self.writer = None
+        self.tb = None
+        try:  # TensorBoard is optional
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(str(folder / "tensorboard"))
+        except Exception:
+            self.tb = None
+        self.recent: deque = deque(maxlen=20)
+
+    def episode(self, row: dict) -> None:
+        with self.path.open("a", newline="") as f:
+            csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore").writerow(row)
+        self.recent.append(row)
+        if self.tb is not None:
+            n = len(self.recent)
+            for key in ("avg_speed_kmh", "overtakes", "lane_changes", "return"):
+                self.tb.add_scalar(f"last{n}/{key}", sum(r[key] for r in self.recent) / n,
+                                   row["step"])
+
+    def plot(self) -> Path | None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import pandas as pd
+
+        df = pd.read_csv(self.path)
+        df = df[df["phase"] == "train"]
+        if df.empty:
+            return None
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+        for ax, key, label in zip(axes, ("return", "avg_speed_kmh", "lane_changes"),
+                                  ("episode return", "mean speed (km/h)", "lane changes"),
+                                  strict=True):
+            ax.plot(df["step"], df[key], ".", alpha=0.3, color="tab:blue")
+            ax.plot(df["step"], df[key].rolling(20, min_periods=1).mean(), color="tab:red",
+                    label="mean of last 20")
+            ax.set_xlabel("environment steps")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        axes[0].legend()
+        fig.tight_layout()
+        path = self.folder / "learning_curve.png"
+        tmp = path.with_name(".learning_curve.tmp.png")
+        fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        os.replace(tmp, path)
+        return path
+
+
+def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None = None,
+          quiet: bool = False, log=print) -> Path:
+    """Train (or resume) into ``out``; returns the final checkpoint's path."""
+    from tqdm import tqdm
+
+    cfg.validate()
+    torch.set_num_threads(cfg.torch_threads)
+    ckpt_path = out / CHECKPOINT_NAME
+    state = None
+    if resume:
+        state = load_checkpoint(ckpt_path)
+        saved = DQNConfig(**state["config"])
+        cfg = dataclasses.replace(saved, total_steps=max(cfg.total_steps, saved.total_steps))
+    out.mkdir(parents=True, exist_ok=True)
+    overrides = scenario_overrides(cfg)
+    fns = [make_env(cfg.scenario, overrides) for _ in range(cfg.num_envs)]
+    envs = (gym.vector.AsyncVectorEnv(fns, context="spawn") if cfg.num_envs > 1
+            else gym.vector.SyncVectorEnv(fns))
+    try:
+        single_space = envs.single_observation_space
+        signature = space_signature(single_space)
+        n_actions = int(envs.single_action_space.n)
+        learner = Learner(cfg, signature, n_actions)
+        rng = np.random.default_rng(cfg.seed)
+        random.seed(cfg.seed)
+        torch.manual_seed(cfg.seed)
+        step = episode = 0
+        observe_until = cfg.learning_starts
+        if state is not None:
+            check_signature(state, single_space, str(ckpt_path))
+            learner.online.load_state_dict(state["online"])
+            learner.target.load_state_dict(state["target"])
+            learner.optimizer.load_state_dict(state["optimizer"])
+            learner.updates = state["updates"]
+            step, episode = state["step"], state["episode"]
+            rng.bit_generator.state = state["rng"]["numpy"]
+            random.setstate(state["rng"]["python"])
+            torch.set_rng_state(state["rng"]["torch"])
+            # The replay memory is not in the checkpoint (it would be ~700 MB):
+            # refill part of it with the current policy before updating again.
+            observe_until = step + min(cfg.learning_starts, 2_000)
+        elif init_from:
+            init = load_checkpoint(init_from)
+            check_signature(init, single_space, str(init_from))
+            missing = learner.online.load_state_dict(init["online"], strict=False)
+            learner.sync_target()
+            log(f"initialised from {init['path']} (not loaded: {missing.missing_keys or 'none'})")
+        memory = ReplayMemory(cfg.buffer_size, signature, cfg.num_envs)
+        tlog = TrainingLog(out, resume=state is not None)
+        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+        log(f"replay memory: {memory.bytes_per_transition():.0f} bytes per transition, "
+            f"{memory.bytes_per_transition() * cfg.buffer_size / 2**20:.0f} MiB for "
+            f"{cfg.buffer_size} transitions")
+
+        obs, infos = envs.reset(seed=[cfg.seed * 1000 + episode + k for k in range(cfg.num_envs)])
+        for k in range(cfg.num_envs):
+            memory.add_observation(k, _single(obs, k), first=True)
+        mask = infos["action_mask"]
+        ended = np.zeros(cfg.num_envs, bool)
+        loss = math.nan
+        t_start, steps_start, updates_start = time.perf_counter(), step, learner.updates
+        phase = "observing" if step < observe_until else "training"
+        bar = tqdm(total=cfg.total_steps, initial=step, desc=phase.capitalize(), disable=quiet,
+                   unit="step")
+        epsilon = 1.0
+        while step < cfg.total_steps:
+            epsilon = 1.0 if step < observe_until else linear_epsilon(cfg, step)
+            greedy = learner.act(obs, mask)
+            actions = np.array([
+                rng.choice(np.flatnonzero(mask[k])) if rng.random() < epsilon else greedy[k]
+                for k in range(cfg.num_envs)])
+            next_obs, rewards, terminated, truncated, infos = envs.step(actions)
+            for k in range(cfg.num_envs):
+                single = _single(next_obs, k)
+                if ended[k]:  # NEXT_STEP autoreset: this obs starts a new episode
+                    memory.add_observation(k, single, first=True)
+                    continue
+                memory.add_transition(k, int(actions[k]), float(rewards[k]),
+                                      bool(terminated[k]), single)
+            for k in np.flatnonzero(~ended & (terminated | truncated)):
+                episode += 1
+                kpi = {key: infos["kpi"][key][k] for key in infos["kpi"]}
+                elapsed = max(time.perf_counter() - t_start, 1e-9)
+                tlog.episode({
+                    "step": step, "episode": episode, **kpi, "epsilon": round(epsilon, 4),
+                    "loss": loss, "steps_per_s": round((step - steps_start) / elapsed, 1),
+                    "updates_per_s": round((learner.updates - updates_start) / elapsed, 1),
+                    "phase": "train"})
+                bar.set_postfix(speed_kmh=f"{kpi['avg_speed_kmh']:.1f}", eps=f"{epsilon:.2f}")
+            ended = terminated | truncated
+            obs, mask = next_obs, infos["action_mask"]
+            step += cfg.num_envs
+            bar.update(cfg.num_envs)
+            if step >= observe_until:
+                if phase == "observing":
+                    phase = "training"
+                    bar.set_description("Training")
+                if (step // cfg.num_envs) % max(1, cfg.train_frequency // cfg.num_envs) == 0 \
+                        and memory.count >= cfg.batch_size:
+                    loss = learner.update(memory.sample(cfg.batch_size, rng))
+                if step % cfg.target_update_steps < cfg.num_envs:
+                    learner.sync_target()
+            if step % cfg.checkpoint_every < cfg.num_envs:
+                save_checkpoint(ckpt_path, learner, cfg, signature, step, episode, epsilon,
+                                rng, n_actions)
+        bar.close()
+        save_checkpoint(ckpt_path, learner, cfg, signature, step, episode, epsilon, rng,
+                        n_actions)
+    finally:
+        envs.close()
+    tlog.plot()
+    if cfg.test_episodes:
+        log("Testing: greedy episodes on held-out seeds")
+        _test(cfg, ckpt_path, tlog, step, log)
+    log(f"Finished: {step} steps, {episode} episodes, checkpoint {ckpt_path}")
+    return ckpt_path
+
+
+def _test(cfg: DQNConfig, ckpt_path: Path, tlog: TrainingLog, step: int, log) -> None:
+    from lanesim.env import HighwayEnv
+    from lanesim.runner import run_episode
+
+    env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))
+    try:
+        policy = load_policy(str(ckpt_path), env.observation_space)
+        for k in range(cfg.test_episodes):
+            row = run_episode(env, policy, 10_000 + cfg.seed, k)
+            tlog.episode({"step": step, "episode": k, **row, "epsilon": 0.0, "loss": math.nan,
+                          "steps_per_s": math.nan, "updates_per_s": math.nan, "phase": "test"})
+            log(f"  test episode {k}: {row['avg_speed_kmh']:.1f} km/h, "
+                f"{row['lane_changes']} lane changes, {row['collisions']} collisions")
+    finally:
+        env.close()

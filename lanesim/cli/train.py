@@ -1,0 +1,72 @@
+"""``lanesim train``: train the DQN on a scenario and write checkpoints.
+
+Writes ``OUT/checkpoint.pt`` (atomically, every ``--checkpoint-every`` steps and
+at the end), ``OUT/training.csv`` (one row per episode), ``OUT/learning_curve.png``
+and ``OUT/config.json``. ``--resume OUT`` continues a stopped run from its
+checkpoint; ``--init-from CKPT [--freeze-conv]`` starts from another model's
+weights (transfer learning).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from lanesim.cli.common import non_negative_int, positive_int
+from lanesim.errors import LanesimError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train the DQN agent", description=__doc__)
+    p.add_argument("scenario", nargs="?", default="highway3/dense")
+    p.add_argument("--obs", choices=("image", "sensor", "both"), default="both")
+    p.add_argument("--arch", choices=("seed", "compact"), default="compact")
+    p.add_argument("--dueling", action="store_true")
+    p.add_argument("--preset", choices=("default", "seed"), default="default",
+                   help="'seed': the seed study's hyperparameters")
+    p.add_argument("--steps", type=positive_int, default=200_000)
+    p.add_argument("--num-envs", type=positive_int, default=1)
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--learning-starts", type=non_negative_int)
+    p.add_argument("--buffer-size", type=positive_int)
+    p.add_argument("--checkpoint-every", type=positive_int, default=10_000)
+    p.add_argument("--test-episodes", type=non_negative_int, default=2)
+    p.add_argument("--safety", choices=("sumo", "none"), default="sumo")
+    p.add_argument("--out", type=Path, default=None, help="output folder")
+    p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
+    p.add_argument("--init-from", metavar="CKPT", help="start from this checkpoint's weights")
+    p.add_argument("--freeze-conv", action="store_true", help="with --init-from: fix the convs")
+    p.set_defaults(func=main)
+
+
+def main(options: argparse.Namespace) -> int:
+    try:
+        from agents.dqn import DQNConfig, seed_preset, train
+    except ModuleNotFoundError as err:
+        raise LanesimError("train", f"cannot import {err.name}", "install torch") from None
+    from lanesim.scenario import resolve_scenario_path
+
+    if options.resume is None and options.out is None:
+        raise LanesimError("train", "no output folder", "give --out DIR (or --resume DIR)")
+    if options.freeze_conv and not options.init_from:
+        raise LanesimError("--freeze-conv", "needs --init-from",
+                           "give the checkpoint to start from")
+    resolve_scenario_path(options.scenario)  # a bad name fails before anything is written
+    fields = dict(scenario=options.scenario, obs=options.obs, arch=options.arch,
+                  dueling=options.dueling, total_steps=options.steps,
+                  num_envs=options.num_envs, seed=options.seed,
+                  checkpoint_every=options.checkpoint_every,
+                  test_episodes=options.test_episodes, safety=options.safety,
+                  freeze_conv=options.freeze_conv)
+    for key in ("learning_starts", "buffer_size"):
+        if getattr(options, key) is not None:
+            fields[key] = getattr(options, key)
+    cfg = seed_preset(**fields) if options.preset == "seed" else DQNConfig(**fields)
+    cfg.validate()
+    out = options.resume or options.out
+    if options.resume is None and (out / "checkpoint.pt").exists():
+        raise LanesimError(out, "already holds a training run",
+                           f"continue it with --resume {out}, or choose another --out")
+    train(cfg, out, resume=options.resume is not None, init_from=options.init_from,
+          quiet=options.quiet)
+    return 0

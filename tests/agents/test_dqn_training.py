@@ -1,0 +1,119 @@
+"""DQN training for real (tiny budgets): each input kind, resume, mismatch errors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from agents.dqn import DQNConfig, load_checkpoint, train
+from lanesim.cli import main
+
+TINY = {"episode": {"duration_s": 15.0}, "traffic": {"warmup_s": 20.0}}
+
+
+@pytest.fixture(scope="module")
+def tiny_scenario(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scen") / "tiny.toml"
+    path.write_text('[network]\nname = "highway3"\n[traffic]\ndensity_veh_h_lane = 800\n'
+                    'warmup_s = 20\n[episode]\nduration_s = 15\n')
+    return str(path)
+
+
+def config(scenario: str, obs: str, arch: str = "compact", steps: int = 200) -> DQNConfig:
+    return DQNConfig(scenario=scenario, obs=obs, arch=arch, total_steps=steps,
+                     learning_starts=60, buffer_size=1_000, batch_size=8,
+                     target_update_steps=50, checkpoint_every=100, test_episodes=0, seed=3)
+
+
+@pytest.mark.parametrize(("obs", "arch"), [("image", "compact"), ("sensor", "compact"),
+                                           ("both", "seed")])
+def test_each_input_kind_trains_and_writes_a_checkpoint(tmp_path, tiny_scenario, obs, arch):
+    ckpt = train(config(tiny_scenario, obs, arch), tmp_path, quiet=True, log=lambda *_: None)
+    state = load_checkpoint(ckpt)
+    assert state["step"] == 200 and state["updates"] > 0
+    keys = set(state["observation_signature"])
+    assert keys == {"image": {"image", "ego"}, "sensor": {"sensor", "ego"},
+                    "both": {"image", "sensor", "ego"}}[obs]
+    assert (tmp_path / "training.csv").read_text().count("\n") >= 2  # header + episodes
+    assert (tmp_path / "learning_curve.png").exists()
+
+
+def test_stop_and_resume_continues_from_the_checkpoint(tmp_path, tiny_scenario):
+    cfg = config(tiny_scenario, "sensor", steps=100)
+    train(cfg, tmp_path, quiet=True, log=lambda *_: None)
+    saved = load_checkpoint(tmp_path)
+    assert saved["step"] == 100
+    # Resuming with a larger budget starts exactly from the saved state.
+    seen = {}
+
+    def spy(msg):
+        seen.setdefault("log", []).append(msg)
+
+    from agents import dqn
+
+    original = dqn.Learner.update
+    calls = []
+
+    def first_update(self, batch):
+        if not calls:
+            calls.append({
+                "updates": self.updates,
+                "weights": {k: v.clone() for k, v in self.online.state_dict().items()},
+                "optim_step": [s["step"].item() for s in self.optimizer.state.values()],
+            })
+        return original(self, batch)
+
+    dqn.Learner.update = first_update
+    try:
+        train(dataclasses.replace(cfg, total_steps=2300), tmp_path, resume=True, quiet=True,
+              log=spy)
+    finally:
+        dqn.Learner.update = original
+    first = calls[0]
+    assert first["updates"] == saved["updates"]
+    for k, v in saved["online"].items():
+        assert torch.equal(first["weights"][k], v)
+    assert first["optim_step"] == [s["step"].item() for s in saved["optimizer"]["state"].values()]
+    resumed = load_checkpoint(tmp_path)
+    assert resumed["step"] == 2300 and resumed["updates"] > saved["updates"]
+    assert resumed["epsilon"] < saved["epsilon"] or saved["epsilon"] == 1.0
+    np.testing.assert_array_less(0, resumed["episode"])
+
+
+def test_mismatched_checkpoint_is_refused_in_one_line(tmp_path, tiny_scenario, capsys):
+    train(config(tiny_scenario, "sensor", steps=80), tmp_path / "run", quiet=True,
+          log=lambda *_: None)
+    ckpt = str(tmp_path / "run" / "checkpoint.pt")
+    # The model reads 4×360 sensor stacks; a scenario with 2-frame stacks does not fit.
+    other = tmp_path / "stack2.toml"
+    other.write_text('[network]\nname = "highway3"\n[observation]\nstack = 2\n'
+                     '[episode]\nduration_s = 5\n')
+    code = main(["eval", str(other), "--agent", f"dqn:{ckpt}", "--episodes", "1",
+                 "--out", str(tmp_path / "eval")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith("lanesim: error: agent 'dqn:")
+    assert "expects 'sensor' of shape (4, 360)" in err[0]
+    assert not (tmp_path / "eval").exists()
+
+
+def test_not_a_checkpoint_is_refused(tmp_path, capsys):
+    bogus = tmp_path / "x.pt"
+    bogus.write_text("hello")
+    code = main(["eval", "highway3/light", "--agent", f"dqn:{bogus}", "--out",
+                 str(tmp_path / "e")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "not a lanesim checkpoint" in err[0]
+
+
+def test_eval_runs_a_trained_checkpoint(tmp_path, tiny_scenario, capsys):
+    train(config(tiny_scenario, "sensor", steps=80), tmp_path / "run", quiet=True,
+          log=lambda *_: None)
+    code = main(["--quiet", "eval", tiny_scenario, "--agent",
+                 f"dqn:{tmp_path / 'run' / 'checkpoint.pt'}", "--episodes", "1",
+                 "--out", str(tmp_path / "eval")])
+    assert code == 0
+    assert (tmp_path / "eval" / "episodes.csv").read_text().count("\n") == 2
