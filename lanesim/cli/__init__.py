@@ -44,7 +44,8 @@ def _commands():
 
 
 def get_options(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = _Parser(prog="lanesim", description=__doc__.split("\n\n")[0])
+    parser = _Parser(prog="lanesim", description="SUMO traffic simulation for training and "
+                     "judging lane-change and speed policies.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
