@@ -10,7 +10,8 @@ import pytest
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork, offset_polyline
 from lanesim.render import BirdsEyeRenderer, RenderOptions, observation_image
-from lanesim.sumo.simulation import EgoState, Neighbours
+from lanesim.sumo.simulation import EgoState
+from tests.scene import ego_at, relative, vehicles
 
 OPT = RenderOptions()
 MPP = OPT.metres_per_pixel
@@ -19,39 +20,6 @@ LANE_W = 3.2
 EGO_LEN, EGO_WID = 5.0, 1.8
 
 
-def ego_at(centre_xy, angle_deg: float) -> EgoState:
-    """An ego whose centre is at ``centre_xy`` (EgoState itself holds the front bumper)."""
-    h = math.radians(angle_deg)
-    return EgoState(
-        x_m=centre_xy[0] + math.sin(h) * EGO_LEN / 2,
-        y_m=centre_xy[1] + math.cos(h) * EGO_LEN / 2,
-        angle_deg=angle_deg, speed_mps=25.0, length_m=EGO_LEN, width_m=EGO_WID,
-        lane_index=1, lane_id="e_1", road_id="e", lane_pos_m=0.0, lateral_offset_m=0.0,
-        odometer_m=0.0, leader_id=None, leader_gap_m=math.inf)
-
-
-def relative(ego: EgoState, ahead_m: float, left_m: float) -> tuple[float, float]:
-    """World point ``ahead_m`` in front of and ``left_m`` left of the ego's centre."""
-    h = math.radians(ego.angle_deg)
-    cx, cy = ego.centre_m
-    return (cx + ahead_m * math.sin(h) - left_m * math.cos(h),
-            cy + ahead_m * math.cos(h) + left_m * math.sin(h))
-
-
-def vehicles(*specs) -> Neighbours:
-    """Neighbours from (centre_xy, angle_deg, length_m, width_m, type_id) tuples."""
-    n = len(specs)
-    centre = np.array([s[0] for s in specs], dtype=float).reshape(n, 2)
-    angle = np.array([s[1] for s in specs], dtype=float)
-    length = np.array([s[2] for s in specs], dtype=float)
-    front = centre + np.stack([np.sin(np.radians(angle)), np.cos(np.radians(angle))], 1) \
-        * length[:, None] / 2
-    return Neighbours(
-        ids=tuple(f"v{i}" for i in range(n)), front_xy_m=front, angle_deg=angle,
-        speed_mps=np.zeros(n), length_m=length,
-        width_m=np.array([s[3] for s in specs], dtype=float),
-        lane_index=np.zeros(n, dtype=int), lane_pos_m=np.zeros(n),
-        road_ids=("e",) * n, type_ids=tuple(s[4] for s in specs))
 
 
 def expected_pixel(ahead_m: float, left_m: float) -> tuple[int, int]:
