@@ -146,7 +146,11 @@ class RoadNetwork:
         if not self.edges:
             raise LanesimError(self.path, "the network has no edge a car may drive on",
                                "check the edges' allow/disallow attributes")
-        xmin, ymin, xmax, ymax = net.getBoundary()
+        # From the lane shapes themselves: sumolib's boundary is the node box, which
+        # on a straight road has no height at all.
+        points = np.concatenate([lane.shape for e in self.edges.values() for lane in e.lanes])
+        margin = max(lane.width_m for e in self.edges.values() for lane in e.lanes)
+        (xmin, ymin), (xmax, ymax) = points.min(axis=0) - margin, points.max(axis=0) + margin
         self.bounds = (float(xmin), float(ymin), float(xmax), float(ymax))
 
     @property
