@@ -48,6 +48,7 @@ from lanesim.errors import LanesimError
 CHECKPOINT_NAME = "checkpoint.pt"
 BUNDLED_CHECKPOINT = Path(__file__).parent / "checkpoints" / "dqn_highway3_dense.pt"
 OBS_KINDS = ("image", "sensor", "both")
+CPU = torch.device("cpu")
 
 
 # -- 1. configuration ----------------------------------------------------------
@@ -343,6 +344,16 @@ def to_tensors(obs: dict[str, np.ndarray], device: torch.device) -> dict[str, to
     return {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
 
 
+def greedy_actions(net: nn.Module, obs: dict[str, np.ndarray], mask: np.ndarray | None,
+                   device: torch.device = CPU) -> np.ndarray:
+    """argmax_a Q(s, a) for a batch of observations, impossible actions excluded."""
+    with torch.no_grad():
+        q = net(to_tensors(obs, device)).cpu().numpy()
+    if mask is not None:
+        q = np.where(np.asarray(mask, bool), q, -np.inf)
+    return q.argmax(axis=1)
+
+
 def double_dqn_targets(online: nn.Module, target: nn.Module, batch: dict[str, Any],
                        gamma: float, device: torch.device) -> torch.Tensor:
     """y = r + γ·(1 − terminated)·Q_target(s', argmax_a Q_online(s', a)).
@@ -395,12 +406,7 @@ class Learner:
         self.target.load_state_dict(self.online.state_dict())
 
     def act(self, obs: dict[str, np.ndarray], mask: np.ndarray | None) -> np.ndarray:
-        """Greedy actions for a batch of observations, impossible actions excluded."""
-        with torch.no_grad():
-            q = self.online(to_tensors(obs, self.device)).cpu().numpy()
-        if mask is not None:
-            q = np.where(np.asarray(mask, bool), q, -np.inf)
-        return q.argmax(axis=1)
+        return greedy_actions(self.online, obs, mask, self.device)
 
 
 # -- checkpoints -------------------------------------------------------------------
@@ -477,13 +483,9 @@ class DQNPolicy:
         pass
 
     def act(self, obs: dict[str, np.ndarray], info: dict | None = None) -> int:
-        batch = {k: torch.as_tensor(obs[k][None]) for k in self.signature}
-        with torch.no_grad():
-            q = self.net(batch)[0].numpy()
+        batch = {k: obs[k][None] for k in self.signature}
         mask = (info or {}).get("action_mask")
-        if mask is not None:
-            q = np.where(np.asarray(mask, bool), q, -np.inf)
-        return int(q.argmax())
+        return int(greedy_actions(self.net, batch, None if mask is None else mask[None])[0])
 
 
 def load_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | None):
@@ -515,8 +517,55 @@ def make_env(scenario: str, overrides: dict):
     return thunk
 
 
+def make_vector_env(cfg: DQNConfig, num_envs: int) -> gym.vector.VectorEnv:
+    fns = [make_env(cfg.scenario, scenario_overrides(cfg)) for _ in range(num_envs)]
+    if num_envs > 1:
+        return gym.vector.AsyncVectorEnv(fns, context="spawn")
+    return gym.vector.SyncVectorEnv(fns)
+
+
 def _single(obs: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
     return {key: value[k] for key, value in obs.items()}
+
+
+class Collector:
+    """Steps a vector env ε-greedily and writes what happens into a replay sink.
+
+    The sink has ReplayMemory's ``add_observation`` / ``add_transition``: the
+    single-process trainer passes its memory, a distributed actor a recorder
+    whose events the learner replays into its memory. Stream ``k`` is env ``k``.
+    """
+
+    def __init__(self, envs: gym.vector.VectorEnv, sink, rng: np.random.Generator) -> None:
+        self.envs, self.sink, self.rng = envs, sink, rng
+        self.n = envs.num_envs
+
+    def reset(self, seeds: list[int]) -> None:
+        self.obs, infos = self.envs.reset(seed=seeds)
+        for k in range(self.n):
+            self.sink.add_observation(k, _single(self.obs, k), first=True)
+        self.mask = infos["action_mask"]
+        self.ended = np.zeros(self.n, bool)
+
+    def step(self, net: nn.Module, epsilon: float) -> list[dict]:
+        """One step of every env; returns the KPI rows of episodes that ended."""
+        greedy = greedy_actions(net, self.obs, self.mask)
+        explore = self.rng.random(self.n) < epsilon
+        actions = np.array([self.rng.choice(np.flatnonzero(self.mask[k])) if explore[k]
+                            else greedy[k] for k in range(self.n)])
+        next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
+        for k in range(self.n):
+            single = _single(next_obs, k)
+            if self.ended[k]:  # NEXT_STEP autoreset: this observation starts an episode
+                self.sink.add_observation(k, single, first=True)
+            else:
+                self.sink.add_transition(k, int(actions[k]), float(rewards[k]),
+                                         bool(terminated[k]), single)
+        finished = [{"stream": int(k), **{key: infos["kpi"][key][k] for key in infos["kpi"]}}
+                    for k in np.flatnonzero(~self.ended & (terminated | truncated))]
+        self.ended = terminated | truncated
+        self.obs, self.mask = next_obs, infos["action_mask"]
+        return finished
 
 
 class TrainingLog:
@@ -524,7 +573,7 @@ class TrainingLog:
 
     FIELDS = ["step", "episode", "return", "avg_speed_kmh", "distance_m", "overtakes",
               "lane_changes", "collisions", "reason", "epsilon", "loss", "steps_per_s",
-              "updates_per_s", "phase"]
+              "updates_per_s", "phase", "actor", "actor_steps_per_s", "actor_restarts"]
 
     def __init__(self, folder: Path, resume: bool) -> None:
         self.path = folder / "training.csv"
@@ -532,7 +581,6 @@ class TrainingLog:
         if not resume or not self.path.exists():
             with self.path.open("w", newline="") as f:
                 csv.DictWriter(f, fieldnames=self.FIELDS).writeheader()
-        self.writer = None
         self.tb = None
         try:  # TensorBoard is optional
             from torch.utils.tensorboard import SummaryWriter
@@ -583,136 +631,154 @@ class TrainingLog:
         return path
 
 
+@dataclass
+class Run:
+    """A training run's learner and counters, fresh or restored from a checkpoint."""
+
+    cfg: DQNConfig
+    learner: Learner
+    signature: dict
+    n_actions: int
+    rng: np.random.Generator
+    step: int = 0
+    episode: int = 0
+    observe_until: int = 0
+    ckpt_path: Path = Path()
+
+    def checkpoint(self, epsilon: float) -> Path:
+        return save_checkpoint(self.ckpt_path, self.learner, self.cfg, self.signature,
+                               self.step, self.episode, epsilon, self.rng, self.n_actions)
+
+    def maybe_update(self, memory: ReplayMemory, new_steps: int) -> float | None:
+        """The learner's share of work for ``new_steps`` env steps: updates, target copies."""
+        loss = None
+        cfg = self.cfg
+        before, self.step = self.step, self.step + new_steps
+        if self.step < self.observe_until:
+            return None
+        updates = self.step // cfg.train_frequency - max(before, self.observe_until) \
+            // cfg.train_frequency
+        for _ in range(updates if memory.count >= cfg.batch_size else 0):
+            loss = self.learner.update(memory.sample(cfg.batch_size, self.rng))
+        if self.step // cfg.target_update_steps > before // cfg.target_update_steps:
+            self.learner.sync_target()
+        return loss
+
+
+def start_run(cfg: DQNConfig, out: Path, observation_space: gym.spaces.Dict, n_actions: int,
+              resume: bool, init_from: str | None, log) -> Run:
+    """A new run, a resumed one (everything restored but the replay memory), or one
+    whose weights start from another checkpoint (transfer learning)."""
+    torch.set_num_threads(cfg.torch_threads)
+    signature = space_signature(observation_space)
+    ckpt_path = out / CHECKPOINT_NAME
+    run = Run(cfg, Learner(cfg, signature, n_actions), signature, n_actions,
+              np.random.default_rng(cfg.seed), observe_until=cfg.learning_starts,
+              ckpt_path=ckpt_path)
+    random.seed(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    if resume:
+        state = load_checkpoint(ckpt_path)
+        check_signature(state, observation_space, str(ckpt_path))
+        learner = run.learner
+        learner.online.load_state_dict(state["online"])
+        learner.target.load_state_dict(state["target"])
+        learner.optimizer.load_state_dict(state["optimizer"])
+        learner.updates = state["updates"]
+        run.step, run.episode = state["step"], state["episode"]
+        run.rng.bit_generator.state = state["rng"]["numpy"]
+        random.setstate(state["rng"]["python"])
+        torch.set_rng_state(state["rng"]["torch"])
+        # The replay memory is not in the checkpoint (it would be hundreds of MB):
+        # refill part of it with the current policy before updating again.
+        run.observe_until = run.step + min(cfg.learning_starts, 2_000)
+    elif init_from:
+        init = load_checkpoint(init_from)
+        check_signature(init, observation_space, str(init_from))
+        missing = run.learner.online.load_state_dict(init["online"], strict=False)
+        run.learner.sync_target()
+        log(f"initialised from {init['path']} (not loaded: {missing.missing_keys or 'none'})")
+    return run
+
+
+def resolve_config(cfg: DQNConfig, out: Path, resume: bool) -> DQNConfig:
+    """On resume the saved config wins (only a larger step budget is taken)."""
+    cfg.validate()
+    if resume:
+        saved = DQNConfig(**load_checkpoint(out / CHECKPOINT_NAME)["config"])
+        cfg = dataclasses.replace(saved, total_steps=max(cfg.total_steps, saved.total_steps))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+    return cfg
+
+
 def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None = None,
           quiet: bool = False, log=print) -> Path:
     """Train (or resume) into ``out``; returns the final checkpoint's path."""
     from tqdm import tqdm
 
-    cfg.validate()
-    torch.set_num_threads(cfg.torch_threads)
-    ckpt_path = out / CHECKPOINT_NAME
-    state = None
-    if resume:
-        state = load_checkpoint(ckpt_path)
-        saved = DQNConfig(**state["config"])
-        cfg = dataclasses.replace(saved, total_steps=max(cfg.total_steps, saved.total_steps))
-    out.mkdir(parents=True, exist_ok=True)
-    overrides = scenario_overrides(cfg)
-    fns = [make_env(cfg.scenario, overrides) for _ in range(cfg.num_envs)]
-    envs = (gym.vector.AsyncVectorEnv(fns, context="spawn") if cfg.num_envs > 1
-            else gym.vector.SyncVectorEnv(fns))
+    cfg = resolve_config(cfg, out, resume)
+    envs = make_vector_env(cfg, cfg.num_envs)
     try:
-        single_space = envs.single_observation_space
-        signature = space_signature(single_space)
-        n_actions = int(envs.single_action_space.n)
-        learner = Learner(cfg, signature, n_actions)
-        rng = np.random.default_rng(cfg.seed)
-        random.seed(cfg.seed)
-        torch.manual_seed(cfg.seed)
-        step = episode = 0
-        observe_until = cfg.learning_starts
-        if state is not None:
-            check_signature(state, single_space, str(ckpt_path))
-            learner.online.load_state_dict(state["online"])
-            learner.target.load_state_dict(state["target"])
-            learner.optimizer.load_state_dict(state["optimizer"])
-            learner.updates = state["updates"]
-            step, episode = state["step"], state["episode"]
-            rng.bit_generator.state = state["rng"]["numpy"]
-            random.setstate(state["rng"]["python"])
-            torch.set_rng_state(state["rng"]["torch"])
-            # The replay memory is not in the checkpoint (it would be ~700 MB):
-            # refill part of it with the current policy before updating again.
-            observe_until = step + min(cfg.learning_starts, 2_000)
-        elif init_from:
-            init = load_checkpoint(init_from)
-            check_signature(init, single_space, str(init_from))
-            missing = learner.online.load_state_dict(init["online"], strict=False)
-            learner.sync_target()
-            log(f"initialised from {init['path']} (not loaded: {missing.missing_keys or 'none'})")
-        memory = ReplayMemory(cfg.buffer_size, signature, cfg.num_envs)
-        tlog = TrainingLog(out, resume=state is not None)
-        (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+        run = start_run(cfg, out, envs.single_observation_space,
+                        int(envs.single_action_space.n), resume, init_from, log)
+        memory = ReplayMemory(cfg.buffer_size, run.signature, cfg.num_envs)
+        tlog = TrainingLog(out, resume=resume)
         log(f"replay memory: {memory.bytes_per_transition():.0f} bytes per transition, "
             f"{memory.bytes_per_transition() * cfg.buffer_size / 2**20:.0f} MiB for "
             f"{cfg.buffer_size} transitions")
-
-        obs, infos = envs.reset(seed=[cfg.seed * 1000 + episode + k for k in range(cfg.num_envs)])
-        for k in range(cfg.num_envs):
-            memory.add_observation(k, _single(obs, k), first=True)
-        mask = infos["action_mask"]
-        ended = np.zeros(cfg.num_envs, bool)
-        loss = math.nan
-        t_start, steps_start, updates_start = time.perf_counter(), step, learner.updates
-        phase = "observing" if step < observe_until else "training"
-        bar = tqdm(total=cfg.total_steps, initial=step, desc=phase.capitalize(), disable=quiet,
-                   unit="step")
-        epsilon = 1.0
-        while step < cfg.total_steps:
-            epsilon = 1.0 if step < observe_until else linear_epsilon(cfg, step)
-            greedy = learner.act(obs, mask)
-            actions = np.array([
-                rng.choice(np.flatnonzero(mask[k])) if rng.random() < epsilon else greedy[k]
-                for k in range(cfg.num_envs)])
-            next_obs, rewards, terminated, truncated, infos = envs.step(actions)
-            for k in range(cfg.num_envs):
-                single = _single(next_obs, k)
-                if ended[k]:  # NEXT_STEP autoreset: this obs starts a new episode
-                    memory.add_observation(k, single, first=True)
-                    continue
-                memory.add_transition(k, int(actions[k]), float(rewards[k]),
-                                      bool(terminated[k]), single)
-            for k in np.flatnonzero(~ended & (terminated | truncated)):
-                episode += 1
-                kpi = {key: infos["kpi"][key][k] for key in infos["kpi"]}
-                elapsed = max(time.perf_counter() - t_start, 1e-9)
-                tlog.episode({
-                    "step": step, "episode": episode, **kpi, "epsilon": round(epsilon, 4),
-                    "loss": loss, "steps_per_s": round((step - steps_start) / elapsed, 1),
-                    "updates_per_s": round((learner.updates - updates_start) / elapsed, 1),
-                    "phase": "train"})
-                bar.set_postfix(speed_kmh=f"{kpi['avg_speed_kmh']:.1f}", eps=f"{epsilon:.2f}")
-            ended = terminated | truncated
-            obs, mask = next_obs, infos["action_mask"]
-            step += cfg.num_envs
+        collector = Collector(envs, memory, run.rng)
+        collector.reset([cfg.seed * 1000 + run.episode + k for k in range(cfg.num_envs)])
+        loss, epsilon = math.nan, 1.0
+        t_start, steps_start, updates_start = time.perf_counter(), run.step, run.learner.updates
+        bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
+                   desc="Observing" if run.step < run.observe_until else "Training")
+        while run.step < cfg.total_steps:
+            epsilon = 1.0 if run.step < run.observe_until else linear_epsilon(cfg, run.step)
+            finished = collector.step(run.learner.online, epsilon)
+            new_loss = run.maybe_update(memory, cfg.num_envs)
+            loss = loss if new_loss is None else new_loss
             bar.update(cfg.num_envs)
-            if step >= observe_until:
-                if phase == "observing":
-                    phase = "training"
-                    bar.set_description("Training")
-                if (step // cfg.num_envs) % max(1, cfg.train_frequency // cfg.num_envs) == 0 \
-                        and memory.count >= cfg.batch_size:
-                    loss = learner.update(memory.sample(cfg.batch_size, rng))
-                if step % cfg.target_update_steps < cfg.num_envs:
-                    learner.sync_target()
-            if step % cfg.checkpoint_every < cfg.num_envs:
-                save_checkpoint(ckpt_path, learner, cfg, signature, step, episode, epsilon,
-                                rng, n_actions)
+            if run.step >= run.observe_until:
+                bar.set_description("Training")
+            elapsed = max(time.perf_counter() - t_start, 1e-9)
+            for kpi in finished:
+                run.episode += 1
+                tlog.episode({
+                    **kpi, "step": run.step, "episode": run.episode,
+                    "epsilon": round(epsilon, 4), "loss": loss,
+                    "steps_per_s": round((run.step - steps_start) / elapsed, 1),
+                    "updates_per_s": round((run.learner.updates - updates_start) / elapsed, 1),
+                    "phase": "train", "actor": kpi["stream"]})
+                bar.set_postfix(speed_kmh=f"{kpi['avg_speed_kmh']:.1f}", eps=f"{epsilon:.2f}")
+            if run.step % cfg.checkpoint_every < cfg.num_envs:
+                run.checkpoint(epsilon)
         bar.close()
-        save_checkpoint(ckpt_path, learner, cfg, signature, step, episode, epsilon, rng,
-                        n_actions)
+        ckpt = run.checkpoint(epsilon)
     finally:
         envs.close()
-    tlog.plot()
-    if cfg.test_episodes:
-        log("Testing: greedy episodes on held-out seeds")
-        _test(cfg, ckpt_path, tlog, step, log)
-    log(f"Finished: {step} steps, {episode} episodes, checkpoint {ckpt_path}")
-    return ckpt_path
+    finish(cfg, ckpt, tlog, run, log)
+    return ckpt
 
 
-def _test(cfg: DQNConfig, ckpt_path: Path, tlog: TrainingLog, step: int, log) -> None:
+def finish(cfg: DQNConfig, ckpt_path: Path, tlog: TrainingLog, run: Run, log) -> None:
+    """Learning curve, the Testing phase (greedy episodes on held-out seeds), Finished."""
     from lanesim.env import HighwayEnv
     from lanesim.runner import run_episode
 
-    env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))
-    try:
-        policy = load_policy(str(ckpt_path), env.observation_space)
-        for k in range(cfg.test_episodes):
-            row = run_episode(env, policy, 10_000 + cfg.seed, k)
-            tlog.episode({"step": step, "episode": k, **row, "epsilon": 0.0, "loss": math.nan,
-                          "steps_per_s": math.nan, "updates_per_s": math.nan, "phase": "test"})
-            log(f"  test episode {k}: {row['avg_speed_kmh']:.1f} km/h, "
-                f"{row['lane_changes']} lane changes, {row['collisions']} collisions")
-    finally:
-        env.close()
+    tlog.plot()
+    if cfg.test_episodes:
+        log("Testing: greedy episodes on held-out seeds")
+        env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))
+        try:
+            policy = load_policy(str(ckpt_path), env.observation_space)
+            for k in range(cfg.test_episodes):
+                row = run_episode(env, policy, 10_000 + cfg.seed, k)
+                tlog.episode({**row, "step": run.step, "episode": k, "epsilon": 0.0,
+                              "loss": math.nan, "steps_per_s": math.nan,
+                              "updates_per_s": math.nan, "phase": "test"})
+                log(f"  test episode {k}: {row['avg_speed_kmh']:.1f} km/h, "
+                    f"{row['lane_changes']} lane changes, {row['collisions']} collisions")
+        finally:
+            env.close()
+    log(f"Finished: {run.step} steps, {run.episode} episodes, checkpoint {ckpt_path}")
