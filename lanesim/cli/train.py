@@ -4,7 +4,9 @@ Writes ``OUT/checkpoint.pt`` (atomically, every ``--checkpoint-every`` steps and
 at the end), ``OUT/training.csv`` (one row per episode), ``OUT/learning_curve.png``
 and ``OUT/config.json``. ``--resume OUT`` continues a stopped run from its
 checkpoint; ``--init-from CKPT [--freeze-conv]`` starts from another model's
-weights (transfer learning).
+weights (transfer learning). ``--backend ray --actors N [--address ADDR]``
+trains Ape-X style: N simulation actors on Ray feed one learner (a local Ray
+without ``--address``; ``--address auto`` joins a running cluster).
 """
 
 from __future__ import annotations
@@ -36,6 +38,10 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--init-from", metavar="CKPT", help="start from this checkpoint's weights")
     p.add_argument("--freeze-conv", action="store_true", help="with --init-from: fix the convs")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="'ray': Ape-X-style actors on Ray feeding one learner")
+    p.add_argument("--actors", type=positive_int, default=2, help="Ray simulation actors")
+    p.add_argument("--address", help="Ray cluster address ('auto', 'ray://host:10001')")
     p.set_defaults(func=main)
 
 
@@ -67,6 +73,18 @@ def main(options: argparse.Namespace) -> int:
     if options.resume is None and (out / "checkpoint.pt").exists():
         raise LanesimError(out, "already holds a training run",
                            f"continue it with --resume {out}, or choose another --out")
+    if options.backend == "ray":
+        from agents.distributed import DistributedConfig, train_distributed
+
+        if options.num_envs != 1:
+            raise LanesimError("--num-envs", "the Ray backend runs one env per actor",
+                               "use --actors N instead")
+        train_distributed(cfg, DistributedConfig(actors=options.actors, address=options.address),
+                          out, resume=options.resume is not None, init_from=options.init_from,
+                          quiet=options.quiet)
+        return 0
+    if options.address:
+        raise LanesimError("--address", "needs --backend ray", "add --backend ray")
     train(cfg, out, resume=options.resume is not None, init_from=options.init_from,
           quiet=options.quiet)
     return 0
