@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+import lanesim
 from lanesim.env import HighwayEnv
 
 #: The KPI columns, in the order they are written (DESIGN.md §5).
@@ -57,18 +58,67 @@ def run_episode(env: HighwayEnv, policy, seed: int, episode: int,
     return row
 
 
+def error_row(scenario: str, agent: str, seed: int, episode: int, message: str) -> dict[str, Any]:
+    """The row of an episode that raised: its key, ``reason=error`` and the message."""
+    from lanesim.sumo import sumo_version
+
+    row: dict[str, Any] = dict.fromkeys(COLUMNS, "")
+    row.update({"scenario": scenario, "agent": agent, "seed": seed, "episode": episode,
+                "reason": "error", "sumo_seed": episode_seed(seed, episode),
+                "sumo_version": sumo_version(), "lanesim_version": lanesim.__version__,
+                "message": " ".join(message.split())})  # one line: CSV readers thank us
+    return row
+
+
+def row_key(row: dict[str, Any]) -> tuple[str, str, int, int]:
+    return (row["scenario"], row["agent"], int(row["seed"]), int(row["episode"]))
+
+
 class EpisodeLog:
     """``episodes.csv``: one row per finished episode, appended and flushed at once."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
 
-    def done_keys(self) -> set[tuple]:
+    def rows(self) -> list[dict[str, str]]:
         if not self.path.exists():
-            return set()
+            return []
         with self.path.open(newline="") as f:
-            return {(r["scenario"], r["agent"], int(r["seed"]), int(r["episode"]))
-                    for r in csv.DictReader(f)}
+            return list(csv.DictReader(f))
+
+    def done_keys(self, count_errors: bool = True) -> set[tuple]:
+        """Keys of the rows written; without ``count_errors``, of those that did not fail."""
+        return {row_key(r) for r in self.rows() if count_errors or r["reason"] != "error"}
+
+    def repair(self) -> int:
+        """Cut a half-written last line (a kill mid-write); return the bytes dropped."""
+        if not self.path.exists():
+            return 0
+        data = self.path.read_bytes()
+        if not data or data.endswith(b"\n"):
+            return 0
+        keep = data.rfind(b"\n") + 1
+        with self.path.open("r+b") as f:
+            f.truncate(keep)
+            f.flush()
+            os.fsync(f.fileno())
+        return len(data) - keep
+
+    def drop(self, keys: set[tuple]) -> int:
+        """Rewrite the file without the rows of ``keys`` (atomically); return how many went."""
+        rows = self.rows()
+        kept = [r for r in rows if row_key(r) not in keys]
+        if len(kept) == len(rows):
+            return 0
+        tmp = self.path.with_name(f".{self.path.name}.part")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(kept)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+        return len(rows) - len(kept)
 
     def append(self, rows: Iterable[dict[str, Any]]) -> None:
         new = not self.path.exists() or self.path.stat().st_size == 0

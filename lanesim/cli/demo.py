@@ -1,23 +1,39 @@
-"""``lanesim demo``: the job `make demo` runs on the bundled scenarios.
+"""``lanesim demo``: the job `make demo` runs — a small batch on the bundled roads.
 
-Checks every bundled road network, then drives ``highway3/dense`` with SUMO's
-own driver for 60 simulated seconds and prints what happened.
+Checks every bundled road network, then runs the bundled batch spec
+(``sumo_nets/demo.toml``: ``highway3/dense`` and ``onramp/default`` × ``sumo``,
+``keep_lane``, ``random`` × five seeds, one-minute episodes) into
+``runs/demo``, prints the summary table and says where the report (CSV files,
+PNG plots, manifest) is. Run again, it resumes; if the bundled spec changed
+since, the demo folder starts over.
 """
 
 from __future__ import annotations
 
 import argparse
+from importlib import resources
+from pathlib import Path
+
+from lanesim.cli.common import positive_int
+
+
+def demo_spec_path() -> Path:
+    return Path(str(resources.files("sumo_nets") / "demo.toml"))
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("demo", help="check the bundled roads and run a short episode",
+    p = sub.add_parser("demo", help="check the bundled roads and run the demo batch",
                        description=__doc__)
-    p.add_argument("--sim-seconds", type=float, default=60.0)
+    p.add_argument("--out", type=Path, help="report folder (default: the spec's runs/demo)")
+    p.add_argument("--workers", type=positive_int, help="worker processes (default: one per CPU)")
     p.set_defaults(func=main)
 
 
 def main(options: argparse.Namespace) -> int:
-    from lanesim.env import HighwayEnv
+    from lanesim.batch import resolve, run_batch
+    from lanesim.batch.run import check_folder
+    from lanesim.cli.batch import finish, print_summary
+    from lanesim.errors import LanesimError
     from lanesim.roads import bundled_names, bundled_net_path, check
 
     print("bundled road networks:")
@@ -26,20 +42,22 @@ def main(options: argparse.Namespace) -> int:
         route = summary["routes"][0]
         print(f"  {name:16s} ok  {summary['edges']:2d} edges, longest route "
               f"{route['length_m'] / 1000:.1f} km, up to {route['max_lanes']} lanes")
-    env = HighwayEnv("highway3/dense", ego_driver="sumo",
-                     overrides={"episode": {"duration_s": options.sim_seconds}})
+    spec = resolve(demo_spec_path(), out=options.out)
     try:
-        _, info = env.reset(seed=0)
-        while True:
-            _, _, terminated, truncated, info = env.step(1)
-            if terminated or truncated:
-                break
-        kpi = info["kpi"]
-        inserted = env.vehicles_inserted
-    finally:
-        env.close()
-    print(f"highway3/dense, SUMO driving the ego for {kpi['sim_time_s']:.0f} s "
-          f"(seed 0): {inserted} vehicles inserted; ego mean speed {kpi['avg_speed_kmh']:.1f} km/h, "
-          f"{kpi['distance_m']:.0f} m, {kpi['overtakes']} overtakes, "
-          f"{kpi['lane_changes']} lane changes, {kpi['collisions']} collisions")
-    return 0
+        check_folder(spec, force=False)
+    except LanesimError as err:
+        # The demo's own folder from an older demo spec: start it over rather than refuse.
+        print(f"{spec.out} holds an older demo ({err.what}); starting it over")
+        _clear(spec.out)
+    result = run_batch(spec, workers=options.workers, progress=not options.quiet)
+    print_summary(result.report.summary)
+    return finish(result)
+
+
+def _clear(folder: Path) -> None:
+    from lanesim.batch.manifest import MANIFEST
+    from lanesim.batch.run import ERRORS_LOG
+    from lanesim.report import EPISODES, PLOTS, SUMMARY
+
+    for name in (EPISODES, SUMMARY, MANIFEST, ERRORS_LOG, *PLOTS):
+        (folder / name).unlink(missing_ok=True)

@@ -1,0 +1,259 @@
+"""Run a resolved batch spec on a backend: resume, retry, record, report.
+
+The driver owns every file of the output folder; workers only return rows.
+Before anything is written it checks the agents against each scenario's
+observation space and the folder's manifest against the spec. Then it skips
+finished (scenario, agent, seed, episode) rows, feeds the rest to the backend
+one episode per task, appends each finished row to ``episodes.csv`` at once
+(flushed and fsynced), retries a failed episode once and then records it with
+``reason=error``, and at the end rebuilds ``summary.csv`` and the plots and
+closes the manifest.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+from lanesim.batch import manifest
+from lanesim.batch.spec import BatchSpec, Task
+from lanesim.errors import LanesimError
+from lanesim.report import Report, build_report
+from lanesim.runner import EpisodeLog, error_row
+
+#: An episode is tried this often before it is recorded as an error.
+MAX_ATTEMPTS = 2
+BACKENDS = ("local", "ray")
+ERRORS_LOG = "errors.log"
+
+
+@dataclass
+class Failure:
+    key: tuple[str, str, int, int]
+    message: str
+
+    def line(self) -> str:
+        scenario, agent, seed, episode = self.key
+        return f"{scenario} / {agent} / seed {seed} / episode {episode}: {self.message}"
+
+
+@dataclass
+class BatchResult:
+    out: Path
+    total: int
+    skipped: int
+    ran: int
+    failures: list[Failure] = field(default_factory=list)
+    backend: str = "local"
+    workers: int = 0
+    #: Seconds from the call until the episodes are done (checks and worker start included).
+    wall_s: float = 0.0
+    #: Seconds from the first task sent to the last result in.
+    run_s: float = 0.0
+    #: Per successful task, in arrival order: (driver round trip s, worker s, episode
+    #: wall_time_s, arrival s since the first task was sent) — for benchmarks.
+    timings: list[tuple[float, float, float, float]] = field(default_factory=list)
+    report: Report | None = None
+
+
+def preflight(spec: BatchSpec) -> None:
+    """Make each env the batch needs (SUMO does not start) and each agent for it."""
+    from lanesim.env import HighwayEnv
+    from lanesim.registry import make_agent
+
+    for scenario in spec.scenarios:
+        by_env: dict[tuple, list[str]] = {}
+        for agent in spec.agents:
+            task = Task(scenario.label, scenario.ref, spec.env_overrides(scenario, agent),
+                        agent, spec.ego_drivers[agent], 0, 0)
+            by_env.setdefault(task.env_key, []).append(agent)
+        for agents in by_env.values():
+            first = agents[0]
+            env = HighwayEnv(scenario.ref, ego_driver=spec.ego_drivers[first],
+                             overrides=spec.env_overrides(scenario, first))
+            try:
+                for agent in agents:
+                    try:
+                        make_agent(agent, env.observation_space)
+                    except LanesimError as err:
+                        where = str(spec.source) if spec.source else "batch spec"
+                        raise LanesimError(where, f"agent '{agent}' on scenario "
+                                           f"'{scenario.label}': {err.what}", err.hint) from None
+            finally:
+                env.close()
+
+
+def make_backend(name: str, workers: int | None = None, address: str | None = None):
+    if name == "local":
+        if address:
+            raise LanesimError("--address", "only the ray backend joins a cluster",
+                               "add --backend ray")
+        from lanesim.batch.local import LocalBackend
+
+        return LocalBackend(workers)
+    if name == "ray":
+        from lanesim.batch.ray_backend import RayBackend
+
+        return RayBackend(workers, address)
+    raise LanesimError("--backend", f"unknown backend '{name}'", f"use {' or '.join(BACKENDS)}")
+
+
+def check_folder(spec: BatchSpec, force: bool) -> dict | None:
+    """The folder's manifest, if it may be resumed with ``spec``; else a LanesimError."""
+    out = spec.out
+    if out.exists() and not out.is_dir():
+        raise LanesimError(out, "exists and is not a folder", "choose another --out")
+    stored = manifest.read(out) if out.exists() else None
+    if stored is None:
+        if (out / "episodes.csv").exists() and not force:
+            raise LanesimError(out, "holds an episodes.csv but no manifest.json",
+                               "use another --out, or --force to add this batch's rows to it")
+        return None
+    found = manifest.difference(stored.get("spec"), spec.identity())
+    if found and not force:
+        raise LanesimError(out / manifest.MANIFEST, f"the folder holds another batch ({found})",
+                           "use another --out, or --force to run this spec into it")
+    return stored
+
+
+def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = None,
+              address: str | None = None, force: bool = False, progress: bool = True,
+              say: Callable[[str], None] = print) -> BatchResult:
+    """Run (or resume) ``spec``; rows go to ``spec.out/episodes.csv`` as they finish."""
+    preflight(spec)
+    stored = check_folder(spec, force)
+    started = time.perf_counter()
+    out = spec.out
+    log = EpisodeLog(out / "episodes.csv")
+    if log.repair():
+        say(f"dropped a half-written last line of {log.path}")
+    tasks = spec.tasks()
+    wanted = {t.key for t in tasks}
+    finished = log.done_keys(count_errors=False) & wanted
+    retry = (log.done_keys() & wanted) - finished
+    todo = [t for t in tasks if t.key not in finished]
+    if backend == "local" and todo:  # no more processes than episodes to run
+        workers = min(workers or os.cpu_count() or 1, len(todo))
+    runner = make_backend(backend, workers, address)  # checks the options; starts nothing
+    if not todo:  # no workers to start: a finished batch reruns in a blink
+        runner = _NoBackend(runner.name)
+    with runner:  # started before the folder is made: a bad --address writes nothing
+        out.mkdir(parents=True, exist_ok=True)
+        if retry:
+            log.drop(retry)  # failed before: they get another chance, and no duplicate row
+        result = BatchResult(out=out, total=len(tasks), skipped=len(finished), ran=0,
+                             backend=runner.name, workers=runner.workers)
+        record = _new_manifest(spec, stored, runner, result)
+        manifest.write(out, record)
+        plan = (f"{len(todo)} to run on {runner.name} with {runner.workers} worker"
+                f"{'s' if runner.workers != 1 else ''}") if todo else "0 to run"
+        say(f"batch: {len(tasks)} episodes ({len(spec.scenarios)} scenarios × "
+            f"{len(spec.agents)} agents × {len(spec.seeds)} seeds × {spec.episodes} "
+            f"episode{'s' if spec.episodes > 1 else ''}); {len(finished)} done already, "
+            f"{plan} → {out}")
+        status = "interrupted"
+        try:
+            _drive(runner, todo, log, result, progress)
+            status = "failed episodes" if result.failures else "complete"
+        finally:
+            result.wall_s = time.perf_counter() - started
+            record["runs"][-1].update({"finished": manifest.now(), "status": status,
+                                       "ran": result.ran, "failed": len(result.failures),
+                                       "wall_s": round(result.wall_s, 3)})
+            record.update({"finished": record["runs"][-1]["finished"], "status": status})
+            manifest.write(out, record)
+    result.report = build_report(out)
+    return result
+
+
+class _NoBackend:
+    """Stands in for a backend when every episode is already done."""
+
+    workers = 0
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __enter__(self) -> _NoBackend:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def busy(self) -> int:
+        return 0
+
+
+def _drive(runner, todo: list[Task], log: EpisodeLog, result: BatchResult,
+           progress: bool) -> None:
+    pending = deque(todo)
+    attempts: Counter = Counter()
+    sent_at: dict[tuple, float] = {}
+    bar = tqdm(total=len(todo), unit="ep", desc="episodes", disable=not progress or not todo,
+               dynamic_ncols=True)
+    started = time.perf_counter()
+    try:
+        while pending or runner.busy():
+            while pending and runner.free():
+                task = pending.popleft()
+                sent_at[task.key] = time.perf_counter()
+                runner.submit(task)
+            for task, outcome in runner.wait():
+                round_trip = time.perf_counter() - sent_at.pop(task.key)
+                if outcome.ok:
+                    log.append([outcome.row])
+                    result.ran += 1
+                    result.timings.append((round_trip, outcome.worker_s,
+                                           float(outcome.row.get("wall_time_s") or 0.0),
+                                           time.perf_counter() - started))
+                    bar.update()
+                    continue
+                attempts[task.key] += 1
+                _log_error(log.path.parent, task, attempts[task.key], outcome)
+                if attempts[task.key] < MAX_ATTEMPTS:
+                    pending.appendleft(task)
+                    continue
+                log.append([error_row(*task.key, outcome.error)])
+                result.failures.append(Failure(task.key, outcome.error))
+                result.ran += 1
+                bar.update()
+                bar.set_postfix(failed=len(result.failures))
+    finally:
+        result.run_s = time.perf_counter() - started
+        bar.close()
+
+
+def _log_error(folder: Path, task: Task, attempt: int, outcome) -> None:
+    with (folder / ERRORS_LOG).open("a", encoding="utf-8") as f:
+        f.write(f"=== {manifest.now()} {task.label} / {task.agent} / seed {task.seed} / "
+                f"episode {task.episode}, attempt {attempt} of {MAX_ATTEMPTS}: "
+                f"{outcome.error}\n{outcome.detail}\n")
+
+
+def _new_manifest(spec: BatchSpec, stored: dict | None, runner, result: BatchResult) -> dict:
+    run = {"started": manifest.now(), "finished": None, "status": "running",
+           "backend": runner.name, "workers": runner.workers,
+           "address": getattr(runner, "address", None), "command": manifest.command_line(),
+           "skipped": result.skipped}
+    record = {
+        "lanesim_batch_manifest": 1,
+        "spec": spec.identity(),
+        "spec_file": str(spec.source.resolve()) if spec.source else None,
+        "out": str(spec.out),
+        "episodes_total": result.total,
+        "created": (stored or {}).get("created") or run["started"],
+        "started": run["started"], "finished": None, "status": "running",
+        "backend": runner.name,
+        "versions": manifest.versions(),
+        "git": manifest.git_revision(),
+        "runs": [*(stored or {}).get("runs", []), run],
+    }
+    if stored and stored.get("spec") != record["spec"]:  # --force: keep what it was
+        record["replaced_specs"] = [*stored.get("replaced_specs", []), stored.get("spec")]
+    return record

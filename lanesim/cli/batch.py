@@ -1,0 +1,91 @@
+"""``lanesim batch``: run scenarios × agents × seeds from a spec, locally or on Ray.
+
+Writes ``OUT/episodes.csv`` (a row per finished episode, flushed as it
+finishes), ``summary.csv``, PNG plots and ``manifest.json``, and prints the
+summary. Rerunning the same spec into the same folder resumes it; a different
+spec is refused unless ``--force``. Episodes that fail twice are recorded with
+``reason=error``, the batch goes on, and the exit status is 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lanesim.cli.common import format_table, positive_int
+
+
+def seed_list(text: str) -> list[int]:
+    """'0,1,2', '0-9' (inclusive) or a mix like '0-4,10'."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        first, dash, last = part.strip().partition("-")
+        try:
+            lo = int(first)
+            hi = int(last) if dash else lo
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a seed list (write 0,1,2 or 0-9)") from None
+        if lo < 0 or hi < lo:
+            raise argparse.ArgumentTypeError(f"{part!r} is not a range of seeds >= 0")
+        seeds.extend(range(lo, hi + 1))
+    return seeds
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("batch", help="run a batch spec (scenarios × agents × seeds)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("spec", type=Path, help="batch spec .toml")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local worker processes (default) or Ray")
+    p.add_argument("--address", help="Ray cluster to join: 'auto' or ray://HOST:PORT "
+                   "(default: start a local Ray)")
+    p.add_argument("--workers", type=positive_int,
+                   help="worker processes / Ray actors (default: one per CPU)")
+    p.add_argument("--out", type=Path, help="output folder (overrides the spec's 'out')")
+    p.add_argument("--force", action="store_true",
+                   help="run into a folder whose manifest holds a different spec")
+    p.add_argument("--scenarios", nargs="+", metavar="SCENARIO",
+                   help="override the spec's scenarios")
+    p.add_argument("--agents", nargs="+", metavar="AGENT", help="override the spec's agents")
+    p.add_argument("--seeds", type=seed_list, help="override the spec's seeds: 0,1,2 or 0-9")
+    p.add_argument("--episodes", type=positive_int, help="override episodes per seed")
+    p.set_defaults(func=main)
+
+
+def main(options: argparse.Namespace) -> int:
+    from lanesim.batch import resolve, run_batch
+
+    spec = resolve(options.spec, scenarios=options.scenarios, agents=options.agents,
+                   seeds=options.seeds, episodes=options.episodes, out=options.out)
+    result = run_batch(spec, backend=options.backend, workers=options.workers,
+                       address=options.address, force=options.force,
+                       progress=not options.quiet)
+    print_summary(result.report.summary)
+    return finish(result)
+
+
+def print_summary(summary, markdown: bool = False) -> None:
+    """The summary table: plain text for terminals, Markdown for READMEs."""
+    from lanesim.report import markdown_table, table_rows
+
+    rows, columns = table_rows(summary)
+    print(markdown_table(rows, columns) if markdown else format_table(rows, columns))
+
+
+def finish(result) -> int:
+    """Say where the report is; name the failed episodes; the exit status."""
+    from lanesim.batch.run import ERRORS_LOG, MAX_ATTEMPTS
+
+    names = ", ".join(p.name for p in result.report.files)
+    print(f"report: {result.out} ({names}, episodes.csv, manifest.json)")
+    if not result.failures:
+        return 0
+    n = len(result.failures)
+    sys.stderr.write(f"lanesim: {n} episode{'s' if n > 1 else ''} failed {MAX_ATTEMPTS} "
+                     f"times (rows with reason=error; tracebacks in "
+                     f"{result.out / ERRORS_LOG}):\n")
+    for failure in result.failures:
+        sys.stderr.write(f"  {failure.line()}\n")
+    return 1

@@ -1,0 +1,82 @@
+"""``summary.csv``: per scenario × agent, the mean, spread and 95 % CI of each KPI.
+
+Rows with ``reason=error`` are counted (``errors``) but left out of every
+statistic. For each KPI in :data:`SUMMARY_KPIS` the summary has ``<kpi>_n``
+(episodes with a value: ``min_ttc_s`` is empty when the ego never closed in on
+a leader), ``<kpi>_mean``, ``<kpi>_std`` (sample standard deviation, n − 1) and
+``<kpi>_ci95_low`` / ``<kpi>_ci95_high`` = mean ∓ t(0.975, n − 1) · std / √n
+(Student's t; empty when n < 2). It is written atomically.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from lanesim.report.stats import t_critical
+
+SUMMARY_KPIS = [
+    "avg_speed_kmh", "avg_speed_mps", "distance_m", "overtakes", "overtaken_by",
+    "lane_changes", "lane_changes_per_km", "collisions", "min_ttc_s", "return",
+    "reward_speed", "reward_collision", "reward_lane_change", "reward_lane_centre",
+    "reward_refused", "steps", "sim_time_s", "wall_time_s",
+]
+REASONS = ["arrived", "collision", "timeout", "teleport"]
+GROUP = ["scenario", "agent"]
+
+
+def read_episodes(path: Path) -> pd.DataFrame:
+    """``episodes.csv`` with the key columns typed (scenario and agent stay strings)."""
+    frame = pd.read_csv(path, dtype={"scenario": str, "agent": str, "reason": str,
+                                     "message": str}, keep_default_na=True)
+    for kpi in SUMMARY_KPIS:
+        if kpi in frame:
+            frame[kpi] = pd.to_numeric(frame[kpi], errors="coerce")
+    return frame
+
+
+def summarise(episodes: pd.DataFrame,
+              order: Sequence[tuple[str, str]] | None = None) -> pd.DataFrame:
+    """One row per (scenario, agent), in ``order`` first, then any others sorted."""
+    groups = list(dict.fromkeys(zip(episodes["scenario"], episodes["agent"], strict=True)))
+    wanted = [g for g in (order or []) if g in set(groups)]
+    groups = wanted + sorted(g for g in groups if g not in set(wanted))
+    rows = []
+    for scenario, agent in groups:
+        mine = episodes[(episodes["scenario"] == scenario) & (episodes["agent"] == agent)]
+        good = mine[mine["reason"] != "error"]
+        row: dict = {"scenario": scenario, "agent": agent, "episodes": len(good),
+                     "errors": int((mine["reason"] == "error").sum())}
+        for reason in REASONS:
+            row[f"reason_{reason}"] = int((good["reason"] == reason).sum())
+        for kpi in SUMMARY_KPIS:
+            values = good[kpi].dropna() if kpi in good else pd.Series(dtype=float)
+            n = len(values)
+            mean = float(values.mean()) if n else math.nan
+            std = float(values.std(ddof=1)) if n > 1 else math.nan
+            half = t_critical(n - 1) * std / math.sqrt(n) if n > 1 else math.nan
+            row.update({f"{kpi}_n": n, f"{kpi}_mean": mean, f"{kpi}_std": std,
+                        f"{kpi}_ci95_low": mean - half, f"{kpi}_ci95_high": mean + half})
+        rows.append(row)
+    return pd.DataFrame(rows, columns=summary_columns())
+
+
+def summary_columns() -> list[str]:
+    columns = GROUP + ["episodes", "errors"] + [f"reason_{r}" for r in REASONS]
+    for kpi in SUMMARY_KPIS:
+        columns += [f"{kpi}_{s}" for s in ("n", "mean", "std", "ci95_low", "ci95_high")]
+    return columns
+
+
+def write_summary(summary: pd.DataFrame, path: Path) -> Path:
+    tmp = path.with_name(f".{path.name}.part")
+    with tmp.open("w", newline="") as f:
+        summary.to_csv(f, index=False)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
