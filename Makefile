@@ -23,6 +23,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) tools/bench_sim.py
 	$(PY) tools/bench_env.py
+	$(PY) tools/bench_batch.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check lanesim agents tools tests
