@@ -12,6 +12,8 @@ closes the manifest.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import time
 from collections import Counter, deque
@@ -127,49 +129,77 @@ def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = Non
               say: Callable[[str], None] = print) -> BatchResult:
     """Run (or resume) ``spec``; rows go to ``spec.out/episodes.csv`` as they finish."""
     preflight(spec)
-    stored = check_folder(spec, force)
-    started = time.perf_counter()
     out = spec.out
-    log = EpisodeLog(out / "episodes.csv")
-    if log.repair():
-        say(f"dropped a half-written last line of {log.path}")
-    tasks = spec.tasks()
-    wanted = {t.key for t in tasks}
-    finished = log.done_keys(count_errors=False) & wanted
-    retry = (log.done_keys() & wanted) - finished
-    todo = [t for t in tasks if t.key not in finished]
-    if backend == "local" and todo:  # no more processes than episodes to run
-        workers = min(workers or os.cpu_count() or 1, len(todo))
-    runner = make_backend(backend, workers, address)  # checks the options; starts nothing
-    if not todo:  # no workers to start: a finished batch reruns in a blink
-        runner = _NoBackend(runner.name)
-    with runner:  # started before the folder is made: a bad --address writes nothing
-        out.mkdir(parents=True, exist_ok=True)
-        if retry:
-            log.drop(retry)  # failed before: they get another chance, and no duplicate row
-        result = BatchResult(out=out, total=len(tasks), skipped=len(finished), ran=0,
-                             backend=runner.name, workers=runner.workers)
-        record = _new_manifest(spec, stored, runner, result)
-        manifest.write(out, record)
-        plan = (f"{len(todo)} to run on {runner.name} with {runner.workers} worker"
-                f"{'s' if runner.workers != 1 else ''}") if todo else "0 to run"
-        say(f"batch: {len(tasks)} episodes ({len(spec.scenarios)} scenarios × "
-            f"{len(spec.agents)} agents × {len(spec.seeds)} seeds × {spec.episodes} "
-            f"episode{'s' if spec.episodes > 1 else ''}); {len(finished)} done already, "
-            f"{plan} → {out}")
-        status = "interrupted"
-        try:
-            _drive(runner, todo, log, result, progress)
-            status = "failed episodes" if result.failures else "complete"
-        finally:
-            result.wall_s = time.perf_counter() - started
-            record["runs"][-1].update({"finished": manifest.now(), "status": status,
-                                       "ran": result.ran, "failed": len(result.failures),
-                                       "wall_s": round(result.wall_s, 3)})
-            record.update({"finished": record["runs"][-1]["finished"], "status": status})
+    with contextlib.ExitStack() as held:
+        if out.is_dir():  # one batch at a time per folder, or rows would be duplicated
+            held.enter_context(FolderLock(out))
+        stored = check_folder(spec, force)
+        started = time.perf_counter()
+        log = EpisodeLog(out / "episodes.csv")
+        if log.repair():
+            say(f"dropped a half-written last line of {log.path}")
+        tasks = spec.tasks()
+        wanted = {t.key for t in tasks}
+        finished = log.done_keys(count_errors=False) & wanted
+        retry = (log.done_keys() & wanted) - finished
+        todo = [t for t in tasks if t.key not in finished]
+        if backend == "local" and todo:  # no more processes than episodes to run
+            workers = min(workers or os.cpu_count() or 1, len(todo))
+        runner = make_backend(backend, workers, address)  # checks the options; starts nothing
+        if not todo:  # no workers to start: a finished batch reruns in a blink
+            runner = _NoBackend(runner.name)
+        with runner:  # started before the folder is made: a bad --address writes nothing
+            if not out.is_dir():
+                out.mkdir(parents=True)
+                held.enter_context(FolderLock(out))
+            if retry:
+                log.drop(retry)  # failed before: they get another chance, no duplicate row
+            result = BatchResult(out=out, total=len(tasks), skipped=len(finished), ran=0,
+                                 backend=runner.name, workers=runner.workers)
+            record = _new_manifest(spec, stored, runner, result)
             manifest.write(out, record)
-    result.report = build_report(out)
+            plan = (f"{len(todo)} to run on {runner.name} with {runner.workers} worker"
+                    f"{'s' if runner.workers != 1 else ''}") if todo else "0 to run"
+            say(f"batch: {len(tasks)} episodes ({len(spec.scenarios)} scenarios × "
+                f"{len(spec.agents)} agents × {len(spec.seeds)} seeds × {spec.episodes} "
+                f"episode{'s' if spec.episodes > 1 else ''}); {len(finished)} done already, "
+                f"{plan} → {out}")
+            status = "interrupted"
+            try:
+                _drive(runner, todo, log, result, progress)
+                status = "failed episodes" if result.failures else "complete"
+            finally:
+                result.wall_s = time.perf_counter() - started
+                record["runs"][-1].update({"finished": manifest.now(), "status": status,
+                                           "ran": result.ran, "failed": len(result.failures),
+                                           "wall_s": round(result.wall_s, 3)})
+                record.update({"finished": record["runs"][-1]["finished"], "status": status})
+                manifest.write(out, record)
+        result.report = build_report(out)
     return result
+
+
+class FolderLock:
+    """An exclusive ``flock`` on ``OUT/.lanesim-batch.lock``; the kernel drops it if we die."""
+
+    NAME = ".lanesim-batch.lock"
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self._file = None
+
+    def __enter__(self) -> FolderLock:
+        self._file = (self.folder / self.NAME).open("a")
+        try:
+            fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._file.close()
+            raise LanesimError(self.folder, "another lanesim batch is running into this "
+                               "folder", "wait for it to finish, or use another --out") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._file.close()  # closing releases the lock
 
 
 class _NoBackend:

@@ -148,3 +148,14 @@ def test_half_written_last_line_is_repaired(tmp_path, tail):
     assert log.repair() == len(tail)
     assert log.done_keys() == {("highway3/dense", "sumo", 1, 0)}
     assert log.repair() == 0
+
+
+def test_one_batch_at_a_time_per_folder(small_batch, tmp_path, run_cli):
+    from lanesim.batch.run import FolderLock
+
+    folder = small_batch.copy_to(tmp_path / "copy")
+    with FolderLock(folder):  # as a batch running in another process would hold it
+        result = run_cli("batch", small_batch.spec, "--out", folder)
+    assert result.status == 2
+    assert "another lanesim batch is running into this folder" in result.error_line()
+    assert run_cli("--quiet", "batch", small_batch.spec, "--out", folder).status == 0
