@@ -220,7 +220,10 @@ def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str
     if episodes is not None:
         table["episodes"] = episodes
     spec, global_overrides, entry_overrides = parse_table(table, where)
-    base_dir = path.resolve().parent if path is not None else Path.cwd()
+    # Scenario paths in a spec file are relative to it; those given on the command line,
+    # to the working folder.
+    from_file = path is not None and scenarios is None
+    base_dir = path.resolve().parent if from_file else Path.cwd()
 
     resolved = []
     for i, (entry, own) in enumerate(zip(spec.scenarios, entry_overrides, strict=True)):

@@ -127,3 +127,13 @@ def test_resolve_error_names_the_file(tmp_path):
     with pytest.raises(LanesimError) as caught:
         resolve(spec)
     assert caught.value.where == str(spec)
+
+
+def test_scenario_paths_on_the_command_line_are_relative_to_the_working_folder(
+        tmp_path, monkeypatch):
+    (tmp_path / "mine.toml").write_text('[network]\nname = "highway3"\n')
+    spec_file = write_spec(tmp_path / "specs" / "s.toml", **GOOD)
+    monkeypatch.chdir(tmp_path)
+    spec = resolve(spec_file, scenarios=["mine.toml"])
+    assert spec.scenarios[0].label == "mine.toml"
+    assert spec.scenarios[0].ref == str((tmp_path / "mine.toml").resolve())
