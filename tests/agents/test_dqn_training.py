@@ -117,3 +117,18 @@ def test_eval_runs_a_trained_checkpoint(tmp_path, tiny_scenario, capsys):
                  "--out", str(tmp_path / "eval")])
     assert code == 0
     assert (tmp_path / "eval" / "episodes.csv").read_text().count("\n") == 2
+
+
+def test_transfer_learning_with_frozen_convolutions(tmp_path, tiny_scenario):
+    source = train(config(tiny_scenario, "image", steps=80), tmp_path / "source", quiet=True,
+                   log=lambda *_: None)
+    cfg = dataclasses.replace(config(tiny_scenario, "image", steps=200), freeze_conv=True)
+    target = train(cfg, tmp_path / "target", init_from=str(source), quiet=True,
+                   log=lambda *_: None)
+    before, after = load_checkpoint(source)["online"], load_checkpoint(target)["online"]
+    conv = [k for k in before if k.startswith("conv.")]
+    head = [k for k in before if k.startswith("head.")]
+    assert conv and head
+    for k in conv:  # frozen: exactly the source's weights
+        assert torch.equal(before[k], after[k])
+    assert any(not torch.equal(before[k], after[k]) for k in head)  # the rest learned on
