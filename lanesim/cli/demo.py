@@ -2,7 +2,7 @@
 
 Checks every bundled road network, then runs the bundled batch spec
 (``sumo_nets/demo.toml``: ``highway3/dense`` and ``onramp/default`` × ``sumo``,
-``keep_lane``, ``random`` × five seeds, one-minute episodes) into
+``keep_lane``, ``random``, ``dqn`` × five seeds, one-minute episodes) into
 ``runs/demo``, prints the summary table and says where the report (CSV files,
 PNG plots, manifest) is. Run again, it resumes; if the bundled spec changed
 since, the demo folder starts over.
