@@ -47,7 +47,7 @@ def main(options: argparse.Namespace) -> int:
         check_folder(spec, force=False)
     except LanesimError as err:
         # The demo's own folder from an older demo spec: start it over rather than refuse.
-        print(f"{spec.out} holds an older demo ({err.what}); starting it over")
+        print(f"{spec.out}: {err.what}: an older demo, so it starts over")
         _clear(spec.out)
     result = run_batch(spec, workers=options.workers, progress=not options.quiet)
     print_summary(result.report.summary)
