@@ -30,6 +30,13 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from lanesim.augment import (
+    Augmentation,
+    apply_frame_effects,
+    line_samples,
+    occluder_quads,
+    wear_pieces,
+)
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork, offset_polyline
 
@@ -53,7 +60,7 @@ def _heavy_vehicle_prefixes() -> dict[str, RGB]:
 
 @dataclass(frozen=True)
 class RenderOptions:
-    """How a frame looks. Image augmentation (worn markings, noise, shadows) comes later."""
+    """How a frame looks, and what augmentation makes it harder (off by default)."""
 
     size_px: int = 320
     """Frame side in pixels (frames are square)."""
@@ -79,6 +86,8 @@ class RenderOptions:
     """Gap between dashes, in world metres."""
     tile_cache_mb: float = 64.0
     """Memory the cached road tiles may use (at least the 4 tiles of one view are kept)."""
+    augment: Augmentation = field(default_factory=Augmentation)
+    """Worn markings, noise, brightness, shadows, occluding vehicles (:mod:`lanesim.augment`)."""
 
     def __post_init__(self) -> None:
         checks = [
@@ -141,12 +150,20 @@ def _bbox(polygon: np.ndarray) -> tuple[float, float, float, float]:
 
 
 class _PolygonSet:
-    """Polygons in global raster pixels with their bounding boxes, for per-tile culling."""
+    """Polygons in global raster pixels with their bounding boxes, for per-tile culling.
 
-    def __init__(self, polygons: list[np.ndarray]) -> None:
+    ``strength`` (0..1 per polygon, default 1) is how much of the fill colour it
+    lays down: worn paint.
+    """
+
+    def __init__(self, polygons: list[np.ndarray], strength: list[float] | None = None) -> None:
         self.polygons = polygons
         self.boxes = (np.array([_bbox(p) for p in polygons]) if polygons
                       else np.zeros((0, 4)))
+        self.strength = strength if strength is not None else [1.0] * len(polygons)
+        # Wider than tall: mostly horizontal edges, which OpenCV's anti-aliased fill
+        # snaps to whole rows; these are filled transposed (see _paint).
+        self.flat = [(b[2] - b[0]) > (b[3] - b[1]) for b in self.boxes]
 
     def within(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
         b = self.boxes
@@ -177,6 +194,12 @@ class BirdsEyeRenderer:
         self._mosaic_key: tuple[int, int] | None = None
         self._road, self._markings = self._road_polygons()
         self._type_colour: dict[str, RGB] = {}
+        self._occluder_lines: np.ndarray | None = None
+        self.reseed(opt.augment.seed)
+
+    def reseed(self, seed: int) -> None:
+        """Restart the per-frame augmentation from ``seed`` (the wear pattern stays)."""
+        self._rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 1])
 
     @property
     def cached_tile_count(self) -> int:
@@ -248,10 +271,24 @@ class BirdsEyeRenderer:
                                borderValue=self.options.background_rgb)
         if neighbours is not None and len(neighbours):
             self._draw_vehicles(frame, neighbours, cx, cy, heading)
+        aug = self.options.augment
+        if aug.occluders:
+            self._draw_occluders(frame, cx, cy, heading)
         self._draw_ego(frame, ego)
-        # Augmentation (a later issue) belongs here for per-frame effects (noise,
-        # brightness, shadows) and in _rasterise_tile for worn markings.
+        if aug.per_frame:  # worn markings are in the tiles (_road_polygons)
+            frame = apply_frame_effects(frame, aug, self._rng)
         return frame
+
+    def _draw_occluders(self, frame: np.ndarray, cx: float, cy: float, heading: float) -> None:
+        if self._occluder_lines is None:
+            self._occluder_lines = line_samples([b.points for b in self.network.boundaries])
+        reach = self.size_px * self.metres_per_pixel / 2
+        truck_rgb = self._colour_of("truck")
+        for quad, truck in occluder_quads(self._occluder_lines, (cx, cy), reach,
+                                          self.options.augment.occluders, self._rng):
+            px = self._to_pixel(quad, cx, cy, heading)
+            cv2.fillConvexPoly(frame, np.rint(px * _ONE).astype(np.int32),
+                               truck_rgb if truck else self.options.car_rgb, cv2.LINE_AA, _SHIFT)
 
     def _draw_vehicles(self, frame: np.ndarray, nb: Neighbours, cx: float, cy: float,
                        heading: float) -> None:
@@ -310,14 +347,20 @@ class BirdsEyeRenderer:
         road = [_strip_polygon(lane.shape, lane.width_m) * flip
                 for lane in lanes if lane.width_m > 0 and _length_m(lane.shape) > 1e-3]
         width_m = opt.marking_width_px * self.metres_per_pixel
-        markings = []
+        lines = []
         for boundary in self.network.boundaries:
             if _length_m(boundary.points) <= 1e-3:
                 continue
-            lines = (_dash_pieces(boundary.points, opt.dash_length_m, opt.dash_gap_m)
-                     if boundary.dashed else [boundary.points])
-            markings += [_strip_polygon(line, width_m) * flip for line in lines]
-        return _PolygonSet(road), _PolygonSet(markings)
+            lines += (_dash_pieces(boundary.points, opt.dash_length_m, opt.dash_gap_m)
+                      if boundary.dashed else [boundary.points])
+        pieces = [(line, 1.0) for line in lines]
+        if opt.augment.worn_markings > 0:
+            # Drawn once into the tiles: the wear is fixed to the road, seeded.
+            wear_rng = np.random.default_rng([int(opt.augment.seed) & 0xFFFFFFFF, 0])
+            pieces = wear_pieces(lines, opt.augment.worn_markings, wear_rng)
+        markings = _PolygonSet([_strip_polygon(line, width_m) * flip for line, _ in pieces],
+                               [strength for _, strength in pieces])
+        return _PolygonSet(road), markings
 
     def _mosaic_at(self, key: tuple[int, int]) -> np.ndarray:
         """The 2×2 block of tiles whose top-left tile is ``key``; rebuilt only when it moves."""
@@ -357,10 +400,42 @@ class BirdsEyeRenderer:
         for i in road:
             pts = np.rint((self._road.polygons[i] - origin) * _ONE).astype(np.int32)
             cv2.fillPoly(tile, [pts], self.options.road_rgb, cv2.LINE_8, _SHIFT)
-        for i in marks:
-            pts = np.rint((self._markings.polygons[i] - origin) * _ONE).astype(np.int32)
-            cv2.fillPoly(tile, [pts], self.options.marking_rgb, cv2.LINE_AA, _SHIFT)
+        if len(marks):
+            self._paint(tile, marks, origin)
         return tile
+
+    def _paint(self, tile: np.ndarray, marks: np.ndarray, origin: np.ndarray) -> None:
+        """Lay the markings on a tile through a coverage mask, at sub-pixel accuracy.
+
+        OpenCV's anti-aliased fill is exact across columns but snaps an edge that
+        runs along a row to the whole row, which put paint on east-west roads up
+        to half a pixel off. Polygons wider than tall are therefore filled in a
+        transposed mask, where their long edges run down the columns.
+        """
+        markings, t = self._markings, self.tile_px
+        # Only the window the markings cover: a road crosses a tile as a narrow band.
+        box = markings.boxes[marks]
+        x0, y0 = (max(int(math.floor(v)) - 2, 0) for v in box[:, :2].min(axis=0) - origin)
+        x1, y1 = (min(int(math.ceil(v)) + 3, t) for v in box[:, 2:].max(axis=0) - origin)
+        if x1 <= x0 or y1 <= y0:
+            return
+        corner = origin + np.array([x0, y0])
+        cover = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cover_t = np.zeros((x1 - x0, y1 - y0), np.uint8)
+        for i in marks:
+            pts = np.rint((markings.polygons[i] - corner) * _ONE).astype(np.int32)
+            level = round(255 * markings.strength[i])
+            if markings.flat[i]:
+                cv2.fillPoly(cover_t, [pts[:, ::-1].copy()], level, cv2.LINE_AA, _SHIFT)
+            else:
+                cv2.fillPoly(cover, [pts], level, cv2.LINE_AA, _SHIFT)
+        np.maximum(cover, cover_t.T, out=cover)
+        window = tile[y0:y1, x0:x1]
+        painted = np.nonzero(cover)
+        alpha = cover[painted].astype(np.float32)[:, None] / 255.0
+        under = window[painted].astype(np.float32)
+        paint = np.asarray(self.options.marking_rgb, np.float32)
+        window[painted] = np.rint(under + (paint - under) * alpha).astype(np.uint8)
 
 
 def observation_image(frame_rgb: np.ndarray, size_px: int = 80) -> np.ndarray:
