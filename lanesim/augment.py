@@ -135,7 +135,8 @@ def apply_frame_effects(frame: np.ndarray, aug: Augmentation, rng: np.random.Gen
     if aug.shadows:
         light = np.ones((size_v, size_u), np.float32)
         for _ in range(int(rng.integers(0, aug.shadows + 1))):
-            centre = rng.uniform(0, [size_u, size_v])
+            # Mostly across the middle of the frame, where the ego's road runs.
+            centre = np.array([rng.normal(size_u / 2, size_u / 8), rng.uniform(0, size_v)])
             radius = rng.uniform(0.05, 0.3) * size_u
             corners = int(rng.integers(3, 8))
             angles = np.sort(rng.uniform(0, 2 * math.pi, corners))

@@ -28,6 +28,13 @@ hold), so collisions happen and end the episode.
 (see :mod:`lanesim.observations` for the table): ``image`` uint8 ``(stack, H,
 W)``, ``sensor`` float32 ``(stack, 360)``, ``ego`` float32 vector.
 
+**Lane detection** — with ``[observation] lane_detection = true`` the
+bird's-eye detector (:mod:`lanesim.lanes`) runs on every decision's
+full-resolution frame; its estimate (lane index, offset, confidence) joins the
+``ego`` vector, ``info["lane_detection"]`` has the estimate and its score
+against the network's true lanes, the KPI row gets the episode's detection
+accuracy, and ``render()`` draws detected (magenta) over true (green) boundaries.
+
 **Rewards** — the sum of the terms in :mod:`lanesim.rewards` (speed, collision,
 lane change, lane centre, refused), each reported in ``info["reward_terms"]``.
 
@@ -48,13 +55,16 @@ episode's KPI row (:mod:`lanesim.kpi`).
 ``ego_driver`` (``"agent"``; ``"sumo"``: SUMO's Krauss + LC2013 drive the ego and
 actions are ignored; ``"sumo_keep_lane"``: SUMO's speed control, no
 discretionary lane changes), ``overrides`` (``{section: {key: value}}`` merged
-into the scenario).
+into the scenario), ``render_options`` (how frames look, e.g.
+``RenderOptions(augment=...)`` for worn paint, noise and shadows; frame size and
+scale still come from ``[observation]``).
 
 **Version history** — v0: first release.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import tempfile
@@ -71,6 +81,7 @@ import lanesim
 from lanesim.actions import LANE_DIRECTION, Action, action_mask
 from lanesim.errors import LanesimError
 from lanesim.kpi import KpiTracker
+from lanesim.lanes.monitor import LaneMonitor
 from lanesim.network import RoadNetwork
 from lanesim.observations import DecisionView, build_parts
 from lanesim.render import BirdsEyeRenderer, RenderOptions, observation_image
@@ -99,7 +110,8 @@ class HighwayEnv(gym.Env):
     def __init__(self, scenario: str | Path | Scenario = "highway3/dense",
                  render_mode: str | None = None, backend: str = "libsumo",
                  gui: bool = False, ego_driver: str = "agent",
-                 overrides: dict | None = None) -> None:
+                 overrides: dict | None = None,
+                 render_options: RenderOptions | None = None) -> None:
         if render_mode not in (None, "rgb_array"):
             raise LanesimError("render_mode", f"unsupported render mode {render_mode!r}",
                                "use None or 'rgb_array'")
@@ -118,9 +130,11 @@ class HighwayEnv(gym.Env):
         self.network = _network(sc.network_file)
         self.route = ego_route(sc, self.network)
         obs = sc.observation
-        self.renderer = BirdsEyeRenderer(
-            self.network, RenderOptions(size_px=obs.render_size_px,
-                                        metres_per_pixel=obs.metres_per_pixel))
+        self.renderer = BirdsEyeRenderer(self.network, dataclasses.replace(
+            render_options or RenderOptions(), size_px=obs.render_size_px,
+            metres_per_pixel=obs.metres_per_pixel))
+        self.lane_monitor = (LaneMonitor(self.network, self.renderer) if obs.lane_detection
+                             else None)
         self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
                                 network=self.network)
         self._parts = build_parts(obs, lambda f: observation_image(f, obs.image_size_px),
@@ -181,6 +195,10 @@ class HighwayEnv(gym.Env):
             self._sim.set_control("sumo_keep_lane")
         self._snap, self._ego = snap, snap.ego
         self._frame = None
+        if self.renderer.options.augment.per_frame:  # only then: default runs draw as before
+            self.renderer.reseed(int(self.np_random.integers(0, 2**32)))
+        if self.lane_monitor is not None:
+            self.lane_monitor.reset()
         self.target_speed_mps = min(snap.ego.speed_mps, sc.ego.max_speed_mps)
         if self.ego_driver == "agent":
             self._sim.set_target_speed(self.target_speed_mps)
@@ -284,11 +302,19 @@ class HighwayEnv(gym.Env):
                            self.target_speed_mps, self.scenario.ego.max_speed_mps)
 
     def _view(self) -> DecisionView:
+        detection = (self.lane_monitor.observe(self.frame(), self._ego)
+                     if self.lane_monitor is not None else None)
         return DecisionView(
             snapshot=self._snap, ego=self._ego, target_speed_mps=self.target_speed_mps,
             max_speed_mps=self.scenario.ego.max_speed_mps, lane_count=self._lane_count,
             lane_width_m=self._lane_width_m.get(self._ego.lane_id, 3.2),
-            lane_change_in_progress=self._in_lane_change(), frame=self.frame)
+            lane_change_in_progress=self._in_lane_change(), frame=self.frame,
+            detection=detection)
+
+    @property
+    def ego_state(self) -> EgoState | None:
+        """The ego's latest state (kept after it has left the road); None before reset."""
+        return self._ego
 
     @property
     def vehicles_inserted(self) -> int:
@@ -302,11 +328,14 @@ class HighwayEnv(gym.Env):
         return self._frame
 
     def _info(self, view: DecisionView, flags: dict) -> dict[str, Any]:
-        return {
+        info = {
             "action_mask": self._mask(), "time_s": self._snap.time_s,
             "speed_mps": self._ego.speed_mps, "target_speed_mps": self.target_speed_mps,
             "lane_index": self._ego.lane_index, "sumo_seed": self.sumo_seed, **flags,
         }
+        if self.lane_monitor is not None:
+            info["lane_detection"] = self.lane_monitor.info()
+        return info
 
     def _kpi_row(self, reason: str) -> dict[str, Any]:
         row: dict[str, Any] = {"scenario": self.scenario.name, "seed": self.sumo_seed}
@@ -319,12 +348,20 @@ class HighwayEnv(gym.Env):
             "wall_time_s": time.perf_counter() - self._wall_start,
             "sumo_version": sumo_version(), "lanesim_version": lanesim.__version__,
         })
+        if self.lane_monitor is not None:
+            row.update(self.lane_monitor.kpi())
         return row
+
+    def video_frame(self) -> np.ndarray:
+        """The frame for people: with the lane-detection overlay when detection is on."""
+        if self.lane_monitor is None or self.lane_monitor.detection is None:
+            return self.frame()
+        return self.lane_monitor.overlay(self.frame())
 
     def render(self):
         if self.render_mode != "rgb_array" or self._snap is None:
             return None
-        return self.frame()
+        return self.video_frame()
 
     def close(self) -> None:
         self._sim.close()

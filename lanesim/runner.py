@@ -26,7 +26,11 @@ COLUMNS = KEY_COLUMNS + [
     "lane_changes", "lane_changes_per_km", "collisions", "min_ttc_s", "reason", "steps",
     "sim_time_s", "return", "reward_speed", "reward_collision", "reward_lane_change",
     "reward_lane_centre", "reward_refused", "safety", "sumo_seed", "wall_time_s",
-    "sumo_version", "lanesim_version", "message",
+    "sumo_version", "lanesim_version",
+    # With [observation] lane_detection = true (lanesim.lanes.monitor.KPI_COLUMNS); else empty.
+    "lane_detection_accuracy", "lane_detection_fp_rate", "lane_detection_fn_rate",
+    "lane_detection_ego_lane_accuracy", "lane_detection_offset_error_m", "lane_detection_ms",
+    "message",
 ]
 MAX_EPISODES_PER_SEED = 1000
 
@@ -43,12 +47,12 @@ def run_episode(env: HighwayEnv, policy, seed: int, episode: int,
     policy.reset(sumo_seed)
     obs, info = env.reset(seed=sumo_seed)
     if frames is not None:
-        frames.append(env.frame())
+        frames.append(env.video_frame())
     while True:
         action = policy.act(obs, info)
         obs, _, terminated, truncated, info = env.step(action)
         if frames is not None:
-            frames.append(env.frame())
+            frames.append(env.video_frame())
         if terminated or truncated:
             break
     kpi = dict(info["kpi"])

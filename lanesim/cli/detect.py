@@ -1,0 +1,336 @@
+"""``lanesim detect``: lane detection on episode frames, or on your own images and videos.
+
+``lanesim detect SCENARIO --frames N --out DIR`` drives the scenario (SUMO's
+own driver by default, lane changes included), runs the bird's-eye detector on
+N decisions' frames and scores each one against the network's true lanes.
+It writes ``DIR/frames.csv`` (one row per frame), ``DIR/summary.csv`` (accuracy,
+FP and FN rates at 0.5 m and at TuSimple's 20 px @ 1280, ego-lane-index accuracy,
+offset error, ms per frame) and ``DIR/overlays/frame_NNNNN.png`` (detected
+boundaries magenta over the true ones in green). ``--augment`` renders honest
+frames: worn paint, noise, brightness, shadows, occluding vehicles.
+
+``lanesim detect IMAGE_OR_VIDEO --out FILE`` runs the seed pipeline on an
+ordinary forward-camera picture or clip: a region-of-interest triangle
+(``--roi x1,y1,x2,y2,x3,y3`` in pixels, default from the frame size), the left
+and right lane lines averaged and extrapolated, blended over the image into
+FILE, and their end points in ``FILE`` with the suffix ``.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from lanesim.cli.common import format_table, non_negative_int, output_folder, positive_int
+from lanesim.errors import LanesimError
+
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
+VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg"}
+SUMMARY_COLUMNS = ["accuracy", "fp_rate", "fn_rate", "accuracy_tusimple", "ego_lane_accuracy",
+                   "offset_error_m", "median_ms"]
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("detect", help="lane detection on episode frames, images or videos",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("source", help="a scenario (highway3/dense, my.toml), an image or a video")
+    p.add_argument("--out", type=Path,
+                   help="scenario: output folder (default runs/detect); image or video: the "
+                        "overlay file (default SOURCE_NAME.lanes.png / .mp4 here)")
+    p.add_argument("--frames", type=positive_int,
+                   help="decisions to score (scenario, default 100); at most this many video "
+                        "frames (default all)")
+    p.add_argument("--agent", default="sumo", help="who drives (scenario): sumo, keep_lane, ...")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="episode and augment seed")
+    p.add_argument("--augment", default="none",
+                   help="scenario frames: none, worn, noise, light, shadows, occluded or all")
+    p.add_argument("--tolerance-m", type=float, default=0.5,
+                   help="a detected point within this of the truth is correct (scenario)")
+    p.add_argument("--overlay-every", type=positive_int, default=1,
+                   help="write every K-th frame's overlay (scenario)")
+    p.add_argument("--roi", help="image/video: region of interest x1,y1,x2,y2,x3,y3[,...] px")
+    p.set_defaults(func=main)
+
+
+def main(options: argparse.Namespace) -> int:
+    kind = source_kind(options.source)
+    if kind == "scenario":
+        return _main_scenario(options)
+    return _main_camera(options, kind)
+
+
+def source_kind(source: str) -> str:
+    """'scenario', 'image' or 'video'; a LanesimError for a file that is none of them."""
+    path = Path(source)
+    suffix = path.suffix.lower()
+    if path.is_dir():
+        raise LanesimError(source, "is a folder", "give a scenario, an image or a video file")
+    if not path.exists():
+        if suffix in IMAGE_SUFFIXES | VIDEO_SUFFIXES:
+            raise LanesimError(source, "no such file", "check the path")
+        return "scenario"  # a bundled name like highway3/dense (load_scenario checks it)
+    if suffix == ".toml":
+        return "scenario"
+    if suffix in VIDEO_SUFFIXES:
+        return "video"
+    return "image"  # whatever else it is, reading it will tell
+
+
+# -- scenario frames ----------------------------------------------------------
+
+
+@dataclass
+class ScoredFrame:
+    """One decision's frame, what was detected on it and how well."""
+
+    index: int
+    episode: int
+    time_s: float
+    road_id: str
+    frame: np.ndarray
+    monitor: object  # the LaneMonitor holding this frame's detection, truth and score
+
+
+def scenario_frames(scenario: str, frames: int, agent: str = "sumo", seed: int = 0,
+                    augment: str = "none", tolerance_m: float = 0.5) -> Iterator[ScoredFrame]:
+    """Drive ``scenario`` and yield ``frames`` scored decisions (episodes restart as needed).
+
+    Detection runs beside the agent, not inside its observation, so any agent
+    (a DQN trained without the detection features too) can drive.
+    """
+    from lanesim.augment import preset
+    from lanesim.env import HighwayEnv
+    from lanesim.lanes.monitor import LaneMonitor
+    from lanesim.lanes.score import ScoreConfig
+    from lanesim.registry import agent_overrides, ego_driver_for, make_agent
+    from lanesim.render import RenderOptions
+    from lanesim.runner import episode_seed
+
+    scoring = ScoreConfig(tolerance_m=tolerance_m)
+    env = HighwayEnv(scenario, ego_driver=ego_driver_for(agent), overrides=agent_overrides(agent),
+                     render_options=RenderOptions(augment=preset(augment, seed)))
+    try:
+        policy = make_agent(agent, env.observation_space)
+        monitor = LaneMonitor(env.network, env.renderer, scoring=scoring)
+        episode, done = 0, True
+        for index in range(frames):
+            if done:
+                obs, info = env.reset(seed=episode_seed(seed, episode))
+                policy.reset(episode_seed(seed, episode))
+                episode += 1
+                done = False
+            else:
+                obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
+                done = terminated or truncated
+            ego = env.ego_state
+            frame = env.frame()
+            monitor.observe(frame, ego)
+            yield ScoredFrame(index, episode - 1, float(info["time_s"]), ego.road_id, frame,
+                              monitor)
+    finally:
+        env.close()
+
+
+def _main_scenario(options: argparse.Namespace) -> int:
+    import cv2
+    from tqdm import tqdm
+
+    from lanesim.augment import preset
+    from lanesim.lanes.score import summarise
+
+    preset(options.augment)  # a bad preset name fails before anything runs
+    if not options.tolerance_m > 0:
+        raise LanesimError("--tolerance-m", f"{options.tolerance_m} is not positive",
+                           "give a distance in metres, e.g. 0.5")
+    frames = options.frames or 100
+    out = output_folder(options.out or Path("runs/detect"))
+    overlays = out / "overlays"
+    overlays.mkdir(exist_ok=True)
+    rows, scores = [], []
+    iterator = scenario_frames(options.source, frames, options.agent, options.seed,
+                               options.augment, options.tolerance_m)
+    for item in tqdm(iterator, total=frames, desc="frames", disable=options.quiet, unit="fr"):
+        monitor = item.monitor
+        scores.append(monitor.score)
+        rows.append({"frame": item.index, "episode": item.episode,
+                     "time_s": round(item.time_s, 3), "road": item.road_id,
+                     **monitor.score.row()})
+        if item.index % options.overlay_every == 0:
+            picture = _draw_overlay(monitor, item.frame)
+            cv2.imwrite(str(overlays / f"frame_{item.index:05d}.png"), picture[:, :, ::-1])
+    summary = summarise(scores)
+    _write_csv(out / "frames.csv", rows)
+    head = {"scenario": options.source, "agent": options.agent, "seed": options.seed,
+            "augment": options.augment, "tolerance_m": options.tolerance_m}
+    _write_csv(out / "summary.csv", [{**head, **summary.row()}])
+    print(format_table([summary.row()], SUMMARY_COLUMNS, floats="{:.3f}"))
+    print(f"frames: {out / 'frames.csv'}\nsummary: {out / 'summary.csv'}\n"
+          f"overlays: {overlays}/ (detected magenta, true green)")
+    return 0
+
+
+def _draw_overlay(monitor, frame: np.ndarray) -> np.ndarray:
+    from lanesim.lanes.overlay import draw_lanes
+
+    return draw_lanes(frame, monitor.detection, monitor.frame_truth,
+                      monitor.score.metric.accuracy, scale=2)
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    """Write rows atomically (a temporary file renamed into place)."""
+    tmp = path.with_name(f".{path.name}.part")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["frame"])
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+# -- ordinary images and videos -----------------------------------------------
+
+
+def _main_camera(options: argparse.Namespace, kind: str) -> int:
+    from lanesim.lanes.camera import parse_roi
+
+    source = Path(options.source)
+    roi = parse_roi(options.roi) if options.roi else None
+    default_suffix = ".lanes.png" if kind == "image" else ".lanes.mp4"
+    out = options.out or Path(source.stem + default_suffix)
+    if out.exists() and out.is_dir():
+        raise LanesimError("--out", f"{out} is a folder", "give a file name for the overlay")
+    if out.resolve() == source.resolve():
+        raise LanesimError("--out", "would overwrite the input", "choose another file name")
+    if not out.parent.exists():
+        raise LanesimError("--out", f"no folder {out.parent}", "create it first")
+    if kind == "image":
+        return _detect_image(source, out, roi)
+    return _detect_video(source, out, roi, options.frames, options.quiet)
+
+
+def _read_image(path: Path) -> np.ndarray:
+    import cv2
+
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise LanesimError(path, "not an image OpenCV can read",
+                           "give a PNG/JPEG image, a video, or a scenario")
+    return image[:, :, ::-1].copy()  # RGB
+
+
+def _detect_image(source: Path, out: Path, roi) -> int:
+    from lanesim.lanes.camera import detect_camera_lanes, draw_camera_lanes
+
+    image = _read_image(source)
+    _check_roi(roi, image.shape)
+    lanes = detect_camera_lanes(image, roi)
+    picture = draw_camera_lanes(image, lanes)
+    _write_image(out, picture)
+    lines_csv = out.with_suffix(".csv")
+    _write_csv(lines_csv, [_line_row(0, "left", lanes.left), _line_row(0, "right", lanes.right)])
+    for side, line in (("left", lanes.left), ("right", lanes.right)):
+        print(f"{side:5s}: " + ("not found" if line is None else
+                                f"({line.x_bottom:.1f}, {line.y_bottom:.1f}) → "
+                                f"({line.x_top:.1f}, {line.y_top:.1f}) from "
+                                f"{line.segments} segments"))
+    print(f"overlay: {out}\nlines: {lines_csv}")
+    return 0
+
+
+def _write_image(path: Path, picture_rgb: np.ndarray) -> None:
+    import cv2
+
+    tmp = path.with_name(f".{path.stem}.part{path.suffix}")
+    try:
+        ok = cv2.imwrite(str(tmp), picture_rgb[:, :, ::-1])
+    except cv2.error:
+        ok = False
+    if not ok:
+        tmp.unlink(missing_ok=True)
+        raise LanesimError("--out", f"cannot write an image to {path}",
+                           "use a .png or .jpg file name")
+    os.replace(tmp, path)
+
+
+def _detect_video(source: Path, out: Path, roi, max_frames: int | None, quiet: bool) -> int:
+    import cv2
+    from tqdm import tqdm
+
+    from lanesim.lanes.camera import detect_camera_lanes, draw_camera_lanes
+
+    capture = cv2.VideoCapture(str(source))
+    ok, first = capture.read() if capture.isOpened() else (False, None)
+    if not ok:
+        capture.release()
+        raise LanesimError(source, "not a video OpenCV can read",
+                           "give an MP4/AVI video, an image, or a scenario")
+    fps = capture.get(cv2.CAP_PROP_FPS) or 25.0
+    total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+    if max_frames:
+        total = min(total, max_frames) if total else max_frames
+    height, width = first.shape[:2]
+    _check_roi(roi, first.shape)
+    fourcc = cv2.VideoWriter_fourcc(*("MJPG" if out.suffix.lower() == ".avi" else "mp4v"))
+    tmp = out.with_name(f".{out.stem}.part{out.suffix}")
+    writer = cv2.VideoWriter(str(tmp), fourcc, fps, (width, height))
+    if not writer.isOpened():
+        capture.release()
+        raise LanesimError("--out", f"cannot write a video to {out}",
+                           "use a .mp4 or .avi file name")
+    rows, frame, index = [], first, 0
+    held = {"left": None, "right": None}
+    bar = tqdm(total=total, desc="video frames", disable=quiet, unit="fr")
+    try:
+        while frame is not None and (max_frames is None or index < max_frames):
+            rgb = frame[:, :, ::-1]
+            lanes = detect_camera_lanes(rgb, roi)
+            # A side missing in one frame keeps the last line seen (marked in the CSV).
+            sides = {}
+            for side in ("left", "right"):
+                line = getattr(lanes, side)
+                sides[side] = (line, False) if line is not None else (held[side], True)
+                if line is not None:
+                    held[side] = line
+            shown = replace(lanes, left=sides["left"][0], right=sides["right"][0])
+            writer.write(draw_camera_lanes(rgb, shown)[:, :, ::-1].copy())
+            rows += [_line_row(index, side, line, kept) for side, (line, kept) in sides.items()]
+            index += 1
+            bar.update()
+            ok, frame = capture.read()
+            frame = frame if ok else None
+    finally:
+        bar.close()
+        capture.release()
+        writer.release()
+    os.replace(tmp, out)
+    lines_csv = out.with_suffix(".csv")
+    _write_csv(lines_csv, rows)
+    found = sum(1 for r in rows if r["found"] == 1)
+    print(f"{index} frames, {found} of {2 * index} lines found in their own frame\n"
+          f"overlay: {out}\nlines: {lines_csv}")
+    return 0
+
+
+def _line_row(index: int, side: str, line, held: bool = False) -> dict:
+    row = {"frame": index, "side": side, "found": int(line is not None and not held),
+           "x_bottom": "", "y_bottom": "", "x_top": "", "y_top": "", "segments": ""}
+    if line is not None:
+        row.update({"x_bottom": round(line.x_bottom, 2), "y_bottom": round(line.y_bottom, 2),
+                    "x_top": round(line.x_top, 2), "y_top": round(line.y_top, 2),
+                    "segments": 0 if held else line.segments})
+    return row
+
+
+def _check_roi(roi, shape: tuple[int, ...]) -> None:
+    if roi is None:
+        return
+    height, width = shape[:2]
+    inside = (roi[:, 0] >= -1) & (roi[:, 0] <= width) & (roi[:, 1] >= -1) & (roi[:, 1] <= height)
+    if not inside.all():
+        raise LanesimError("--roi", f"a vertex lies outside the {width}×{height} image",
+                           "give pixel coordinates inside the image")

@@ -1,0 +1,1 @@
+"""Lane detection on lanesim's frames and on ordinary camera images."""

@@ -1,0 +1,633 @@
+"""Lane boundaries found on a bird's-eye frame with the classic pipeline, then fitted as curves.
+
+The seed pipeline, in order, every number in :class:`BirdsEyeConfig`:
+
+1. **grayscale** (OpenCV's luma) and **Gaussian blur** 5×5;
+2. **Canny** (50, 150);
+3. **region of interest**: a polygon (the whole frame by default) minus the
+   ego's own rectangle, whose sides would read as lane lines;
+4. **marking filter**: an edge is kept only next to a thin bright ridge — a pixel
+   brighter than both pixels ``ridge_offset_px`` to its left and right. Paint is
+   narrower than that; a car, a shadow's edge or the road's edge is a one-sided
+   step and drops out. (Turn it off to get the bare seed.)
+5. **probabilistic Hough** (ρ 2 px, θ 1°) and only segments within
+   ``max_angle_deg`` of the frame's vertical: the frame is heading-up, so the
+   road runs up it;
+6. **grouping**: the segments are sampled into points; column histograms of the
+   points near the ego's row (then near the top and bottom, for lines that do
+   not reach the ego) give seeds, and a sliding window per seed climbs up and
+   down the frame band by band, each window centred where its trend predicts,
+   re-centred on the points it catches (the search of the "advanced lane
+   finding" pipelines, run on Hough points rather than raw pixels);
+7. **fit**: a polynomial ``u(v)`` (straight line when short, quadratic by
+   default) fitted to the group's points, refitted on the points within
+   ``inlier_px`` — a quadratic follows the bundled roads' 400 m curves to a
+   few centimetres over the 100 m view;
+8. **read-out**: solid or dashed from how many rows show paint, lane index and
+   offset from the boundaries at the ego's row (:func:`~lanesim.lanes.types.ego_lane`),
+   and a confidence.
+
+The overlay (:mod:`lanesim.lanes.overlay`) blends the result with the frame
+with ``addWeighted(0.8, 1, 1)`` as the seed does. Pure numpy/OpenCV.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lanesim.errors import LanesimError
+from lanesim.lanes.types import DetectedBoundary, LaneDetection, ego_lane
+
+
+@dataclass(frozen=True)
+class BirdsEyeConfig:
+    """Every parameter of the bird's-eye detector (defaults fit lanesim's 320 px frames)."""
+
+    metres_per_pixel: float = 0.3125
+    """Scale of the frames (the renderer's): turns pixels into metres."""
+    blur_kernel_px: int = 5
+    """Gaussian blur kernel side (odd)."""
+    canny_low: float = 50.0
+    """Canny hysteresis: lower threshold."""
+    canny_high: float = 150.0
+    """Canny hysteresis: upper threshold."""
+    roi: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+    """Region of interest: polygon vertices as fractions (u / W, v / H) of the frame."""
+    ego_mask_m: tuple[float, float] = (5.5, 2.4)
+    """(length, width) of the box around the ego's centre left out; (0, 0) keeps it."""
+    marking_filter: bool = True
+    """Keep only edges next to a thin bright ridge (paint), dropping vehicles and shadows."""
+    ridge_offset_px: int = 3
+    """A ridge pixel is brighter than the pixels this far to its left and right."""
+    ridge_min_gray: int = 20
+    """... by at least this many gray levels."""
+    both_paint_edges: bool = False
+    """Keep the edges on both sides of the paint, not just its left side: a little more
+    robust on worn paint, but twice the Hough work (one edge places a line as well)."""
+    hough_rho_px: float = 2.0
+    """Hough distance resolution."""
+    hough_theta_rad: float = math.pi / 180
+    """Hough angle resolution."""
+    hough_threshold: int = 6
+    """Hough accumulator votes a segment needs."""
+    hough_min_line_length_px: int = 4
+    """Shortest segment kept (a 3 m dash is ~10 px at 0.3125 m/px)."""
+    hough_max_line_gap_px: int = 3
+    """Largest gap bridged within one segment."""
+    max_angle_deg: float = 35.0
+    """Segments leaning further than this from the frame's vertical are not lane lines."""
+    snap_px: int = 4
+    """An edge point moves up to this far towards its bright side, onto the paint's centre."""
+    seed_rows: tuple[float, ...] = (0.5, 0.25, 0.75, 0.1, 0.9)
+    """Rows (fractions of H) where seeds are looked for, in order; the ego's row first."""
+    seed_band_px: int = 80
+    """Height of the band of rows whose column histogram gives the seeds."""
+    seed_min_points: int = 10
+    """Points a histogram peak needs to become a seed."""
+    min_separation_m: float = 1.5
+    """Two seeds closer than this are one boundary."""
+    window_height_px: int = 20
+    """Sliding-window height."""
+    window_margin_px: float = 4.0
+    """Half-width of a sliding window around its predicted centre."""
+    window_min_points: int = 3
+    """Points a window needs to re-centre; fewer and it coasts on its trend."""
+    max_missed_windows: int = 7
+    """A search stops after this many windows in a row without points (dash gaps, occlusion)."""
+    poly_degree: int = 2
+    """Degree of the fitted ``u(v)``; boundaries shorter than ``straight_below_px`` get 1."""
+    straight_below_px: int = 80
+    """Boundaries spanning fewer rows are fitted with a straight line."""
+    inlier_px: float = 1.5
+    """After the first fit, refit on the points this close to it."""
+    parallel_share: float = 0.9
+    """A line takes the road's shape (shifted) if that keeps this share of its own
+    fit's inliers."""
+    extrapolate_px: int = 40
+    """A fit reaches this many rows past its last point (towards the frame's edge)."""
+    min_length_m: float = 10.0
+    """Shorter boundaries are dropped."""
+    solid_coverage: float = 0.5
+    """A boundary with paint on at least this share of its rows is solid."""
+    dashed_coverage: float = 0.25
+    """The share a dashed line is expected to show (3 m paint, 9 m gap); for confidence."""
+    lane_width_m: tuple[float, float] = (2.3, 5.0)
+    """Plausible lane widths; outside them confidence drops."""
+    duplicate_px: float = 2.0
+    """Two fits closer than this (median over shared rows) are one boundary."""
+    sample_step_px: int = 8
+    """Row step of the sampled ``points_px`` / ``points_m`` of each boundary."""
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("metres_per_pixel", self.metres_per_pixel > 0, "positive"),
+            ("blur_kernel_px", self.blur_kernel_px >= 1 and self.blur_kernel_px % 2 == 1,
+             "an odd number ≥ 1"),
+            ("canny_high", self.canny_high >= self.canny_low > 0, "≥ canny_low > 0"),
+            ("roi", len(self.roi) >= 3, "a polygon of at least 3 vertices"),
+            ("hough_threshold", self.hough_threshold >= 1, "at least 1"),
+            ("window_height_px", self.window_height_px >= 2, "at least 2"),
+            ("window_margin_px", self.window_margin_px > 0, "positive"),
+            ("poly_degree", 1 <= self.poly_degree <= 3, "1, 2 or 3"),
+            ("max_angle_deg", 0 < self.max_angle_deg < 90, "between 0 and 90"),
+            ("solid_coverage", 0 < self.solid_coverage <= 1, "in (0, 1]"),
+            ("sample_step_px", self.sample_step_px >= 1, "at least 1"),
+        ]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise LanesimError(f"lane detection config: {name}",
+                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+
+
+class BirdsEyeDetector:
+    """Finds lane boundaries on ego-centred heading-up frames (see the module doc)."""
+
+    def __init__(self, config: BirdsEyeConfig | None = None) -> None:
+        self.config = config or BirdsEyeConfig()
+        self._roi_cache: dict[tuple[int, int], np.ndarray] = {}
+        if self.config.both_paint_edges:  # edges up to 2 px either side of paint
+            self._dilate, self._anchor = np.ones((1, 5), np.uint8), (2, 0)
+        else:  # edges up to 3 px left of paint
+            self._dilate, self._anchor = np.ones((1, 4), np.uint8), (0, 0)
+
+    def detect(self, frame: np.ndarray) -> LaneDetection:
+        """Detect the lane boundaries of one RGB (or grayscale) frame."""
+        start = time.perf_counter()
+        cfg = self.config
+        if frame.ndim != 2 and not (frame.ndim == 3 and frame.shape[2] == 3):
+            raise LanesimError("lane detection", f"frame of shape {frame.shape}",
+                               "give an RGB (H, W, 3) or grayscale (H, W) uint8 image")
+        height, width = frame.shape[:2]
+        points = self.marking_points(frame)
+        groups = self._group(points, height, width)
+        boundaries = self._fit_all(points, groups, height, width)
+        ego_u, ego_v = width / 2, height / 2
+        # Column of each boundary at the ego's row (or at its end nearest to it).
+        at_ego = [_horner(b.coeffs, min(max(ego_v, b.v_min), b.v_max)) for b in boundaries]
+        crossing = [b.v_min <= ego_v <= b.v_max for b in boundaries]
+        lane = ego_lane([(u, b.dashed, b.angle_at(ego_v))
+                         for u, b, c in zip(at_ego, boundaries, crossing, strict=True) if c],
+                        ego_u, cfg.metres_per_pixel)
+        confidence = self._confidence(lane, boundaries, at_ego, crossing)
+        order = np.argsort(at_ego)
+        return LaneDetection(
+            boundaries=tuple(boundaries[i] for i in order), lane_count=lane.lane_count,
+            ego_lane_index=lane.index, ego_offset_m=lane.offset_m, confidence=confidence,
+            frame_size_px=(height, width), metres_per_pixel=cfg.metres_per_pixel,
+            elapsed_ms=(time.perf_counter() - start) * 1000)
+
+    # -- steps 1-5: pixels → Hough segments → points --------------------------
+
+    def edges(self, frame: np.ndarray, blurred: np.ndarray | None = None) -> np.ndarray:
+        """Steps 1-4: the Canny edges inside the ROI (and next to paint, if filtered)."""
+        cfg = self.config
+        if blurred is None:
+            blurred = self._blurred(frame)
+        edges = cv2.Canny(blurred, cfg.canny_low, cfg.canny_high)
+        edges &= self._roi_mask(blurred.shape)
+        if cfg.marking_filter:
+            edges &= self._ridge_gate(blurred)
+        return edges
+
+    def segments(self, frame: np.ndarray, blurred: np.ndarray | None = None) -> np.ndarray:
+        """Step 5: (n, 4) Hough segments ``u1, v1, u2, v2`` leaning no more than allowed."""
+        cfg = self.config
+        found = cv2.HoughLinesP(self.edges(frame, blurred), cfg.hough_rho_px,
+                                cfg.hough_theta_rad, cfg.hough_threshold,
+                                minLineLength=cfg.hough_min_line_length_px,
+                                maxLineGap=cfg.hough_max_line_gap_px)
+        if found is None:
+            return np.zeros((0, 4), np.int32)
+        seg = found.reshape(-1, 4)
+        du, dv = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
+        steep = np.abs(du) <= np.abs(dv) * math.tan(math.radians(cfg.max_angle_deg))
+        return seg[steep]
+
+    def marking_points(self, frame: np.ndarray) -> np.ndarray:
+        """(n, 2) points ``(u, v)`` on the paint's centre line, one row apart along each segment.
+
+        Canny puts one edge on each side of a painted line, a few pixels apart.
+        Each segment moves sideways onto the brightest pixel within ``snap_px``
+        on its bright side (looked up at its middle), so both edges of one line
+        fall on its centre and group as one boundary.
+        """
+        blurred = self._blurred(frame)
+        seg = self.segments(frame, blurred).astype(float)
+        if not len(seg):
+            return np.zeros((0, 2))
+        seg[:, [0, 2]] += self._snap_offsets(seg, blurred)[:, None]
+        dv = seg[:, 3] - seg[:, 1]
+        n = np.abs(dv).astype(int) + 1
+        which = np.repeat(np.arange(len(seg)), n)
+        first = np.concatenate([[0], np.cumsum(n)[:-1]])
+        t = (np.arange(len(which)) - first[which]) / np.maximum(n[which] - 1, 1)
+        s = seg[which]
+        return np.stack([s[:, 0] + t * (s[:, 2] - s[:, 0]),
+                         s[:, 1] + t * (s[:, 3] - s[:, 1])], axis=1)
+
+    def _snap_offsets(self, seg: np.ndarray, blurred: np.ndarray) -> np.ndarray:
+        """Sideways shift of each segment onto the paint's centre on its bright side.
+
+        The brightest pixel within ``snap_px`` on the bright side, refined to a
+        fraction of a pixel by a parabola through it and its two neighbours.
+        """
+        height, width = blurred.shape
+        row = np.clip(np.rint((seg[:, 1] + seg[:, 3]) / 2).astype(int), 0, height - 1)
+        col = np.clip(np.rint((seg[:, 0] + seg[:, 2]) / 2).astype(int), 0, width - 1)
+        left = blurred[row, np.clip(col - 2, 0, width - 1)].astype(int)
+        right = blurred[row, np.clip(col + 2, 0, width - 1)].astype(int)
+        step = np.where(right >= left, 1, -1)
+        look = np.clip(col[:, None] + step[:, None] * np.arange(self.config.snap_px + 1),
+                       0, width - 1)
+        peak = col + step * np.argmax(blurred[row[:, None], look], axis=1)
+        c = blurred[row, peak].astype(float)
+        a = blurred[row, np.clip(peak - 1, 0, width - 1)].astype(float)
+        b = blurred[row, np.clip(peak + 1, 0, width - 1)].astype(float)
+        curvature = a - 2 * c + b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fraction = np.where(curvature < 0, 0.5 * (a - b) / curvature, 0.0)
+        return peak + np.clip(fraction, -0.5, 0.5) - (seg[:, 0] + seg[:, 2]) / 2
+
+    def _blurred(self, frame: np.ndarray) -> np.ndarray:
+        gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY) if frame.ndim == 3 else frame
+        k = self.config.blur_kernel_px
+        return cv2.GaussianBlur(gray, (k, k), 0)
+
+    def _roi_mask(self, shape: tuple[int, int]) -> np.ndarray:
+        mask = self._roi_cache.get(shape)
+        if mask is None:
+            cfg = self.config
+            height, width = shape
+            mask = np.zeros(shape, np.uint8)
+            poly = np.array([(x * (width - 1), y * (height - 1)) for x, y in cfg.roi])
+            cv2.fillPoly(mask, [np.rint(poly).astype(np.int32)], 255)
+            length_m, width_m = cfg.ego_mask_m
+            if length_m > 0 and width_m > 0:
+                hl = length_m / 2 / cfg.metres_per_pixel
+                hw = width_m / 2 / cfg.metres_per_pixel
+                u0, v0 = width / 2, height / 2
+                mask[max(int(v0 - hl), 0):int(math.ceil(v0 + hl)) + 1,
+                     max(int(u0 - hw), 0):int(math.ceil(u0 + hw)) + 1] = 0
+            self._roi_cache[shape] = mask
+        return mask
+
+    def _ridge_gate(self, blurred: np.ndarray) -> np.ndarray:
+        """255 within 2 px of a pixel brighter than its neighbours ``ridge_offset_px`` away."""
+        cfg = self.config
+        k = cfg.ridge_offset_px
+        b = blurred.astype(np.int16)
+        side = np.empty_like(b)
+        side[:, k:-k] = np.maximum(b[:, :-2 * k], b[:, 2 * k:])
+        side[:, :k] = side[:, -k:] = 32767
+        ridge = ((b - side) >= cfg.ridge_min_gray).astype(np.uint8) * 255
+        return cv2.dilate(ridge, self._dilate, anchor=self._anchor)
+
+    # -- step 6: grouping with sliding windows --------------------------------
+
+    def _group(self, points: np.ndarray, height: int, width: int) -> list[np.ndarray]:
+        """Indices into ``points`` of each boundary's points.
+
+        Windows count points from per-band cumulative column histograms, so a
+        window costs two look-ups whatever the number of points.
+        """
+        cfg = self.config
+        if not len(points):
+            return []
+        band_h = cfg.window_height_px
+        n_bands = int(math.ceil(height / band_h))
+        u_all = points[:, 0]
+        band = np.clip((points[:, 1] // band_h).astype(int), 0, n_bands - 1)
+        col = np.clip(np.rint(u_all).astype(int), 0, width - 1)
+        # Histograms over the columns that hold points only: roads are narrow in the view.
+        first_col = int(col.min())
+        u_all = u_all - first_col
+        col -= first_col
+        n_cols = int(col.max()) + 1
+        flat = band * n_cols + col
+        counts = np.bincount(flat, minlength=n_bands * n_cols).reshape(n_bands, n_cols)
+        sums = np.bincount(flat, weights=u_all, minlength=n_bands * n_cols).reshape(n_bands, n_cols)
+        cum_n = np.zeros((n_bands, n_cols + 1))
+        cum_s = np.zeros((n_bands, n_cols + 1))
+        np.cumsum(counts, axis=1, out=cum_n[:, 1:])
+        np.cumsum(sums, axis=1, out=cum_s[:, 1:])
+        windows = _Windows(cum_n.tolist(), cum_s.tolist(), n_cols, cfg.window_margin_px,
+                           cfg.window_min_points)
+        separation_px = cfg.min_separation_m / cfg.metres_per_pixel
+        paths: list[list[float]] = []  # per search: window centre per band (NaN: none)
+        for seed_frac in cfg.seed_rows:
+            seed_v = seed_frac * height
+            lo_b = max(int((seed_v - cfg.seed_band_px / 2) // band_h), 0)
+            hi_b = min(int((seed_v + cfg.seed_band_px / 2) // band_h), n_bands - 1)
+            peaks = _histogram_peaks(counts[lo_b:hi_b + 1].sum(axis=0),
+                                     sums[lo_b:hi_b + 1].sum(axis=0), cfg.seed_min_points,
+                                     separation_px)
+            found = np.array([p[lo_b:hi_b + 1] for p in paths]).ravel()
+            found = found[~np.isnan(found)]
+            for peak in peaks:
+                if len(found) and np.min(np.abs(found - peak)) < separation_px:
+                    continue  # a line already found
+                # A leaning line crosses the peak's column in one band only: start there.
+                start = windows.densest_band(peak, lo_b, hi_b)
+                if start is None:
+                    continue
+                b0, col = start
+                if any(abs(p[b0] - col) < separation_px for p in paths
+                       if not math.isnan(p[b0])):
+                    continue  # a line already found
+                if not paths:
+                    windows.learn_drift(col, b0, cfg.max_missed_windows)
+                paths.append(windows.follow(col, b0, cfg.max_missed_windows))
+        if not paths:
+            return []
+        centres = _merge_paths(np.array(paths), cfg.window_margin_px, windows.drift)
+        near = np.abs(u_all[None, :] - centres[:, band])
+        near = np.where(np.isnan(near), np.inf, near)
+        owner = np.argmin(near, axis=0)
+        owned = near[owner, np.arange(len(u_all))] <= cfg.window_margin_px
+        owner = np.where(owned, owner, -1)
+        return [np.flatnonzero(owner == i) for i in range(len(centres))]
+
+    # -- steps 7-8: fits and read-out -----------------------------------------
+
+    def _fit_all(self, points: np.ndarray, groups: list[np.ndarray], height: int, width: int
+                 ) -> list[DetectedBoundary]:
+        """Fit every group, the best-supported first; its shape is the road's."""
+        cfg = self.config
+        groups = sorted((g for g in groups if len(g) >= 2 * cfg.window_min_points),
+                        key=len, reverse=True)
+        fitted: list[tuple[DetectedBoundary, int]] = []
+        road: np.ndarray | None = None
+        for idx in groups:
+            fit = self._fit_one(points[idx], height, width, road)
+            if fit is not None:
+                fitted.append(fit)
+                if road is None:
+                    road = fit[0].coeffs
+        return _drop_duplicates(fitted, height, cfg.duplicate_px) if fitted else []
+
+    def _fit_one(self, pts: np.ndarray, height: int, width: int, road: np.ndarray | None
+                 ) -> tuple[DetectedBoundary, int] | None:
+        """Fit one group: its own polynomial, or the road's shape shifted sideways.
+
+        Lane lines run parallel. A group is fitted with the best-supported line's
+        shape (``road``) moved sideways whenever that explains its points nearly as
+        well as its own fit (``parallel_share``): a few worn dashes then cannot
+        tilt or bend their line, and it extrapolates along the road. A line that
+        really runs its own way (an on-ramp) keeps its own fit.
+        """
+        cfg = self.config
+        u, v = pts[:, 0], pts[:, 1]
+        span = float(v.max() - v.min())
+        if span * cfg.metres_per_pixel < cfg.min_length_m:
+            return None
+        degree = cfg.poly_degree if span >= cfg.straight_below_px else 1
+        coeffs = _polyfit(v, u, degree, height / 2)
+        inliers = np.abs(np.polyval(coeffs, v) - u) <= cfg.inlier_px
+        kept = int(np.count_nonzero(inliers))
+        if max(degree + 1, len(u) // 3) <= kept < len(u):
+            coeffs = _polyfit(v[inliers], u[inliers], degree, height / 2)
+            inliers = np.abs(np.polyval(coeffs, v) - u) <= cfg.inlier_px
+            kept = int(np.count_nonzero(inliers))
+        if road is not None:
+            shape = np.polyval(road, v)
+            near = np.abs(shape + float(np.median(u - shape)) - u) <= cfg.inlier_px
+            if np.count_nonzero(near) >= cfg.parallel_share * kept:
+                coeffs = road.copy()
+                coeffs[-1] += float(np.mean(u[near] - shape[near]))  # the shift, on inliers
+                inliers = near
+        u, v = u[inliers], v[inliers]
+        if len(v) < 2 * cfg.window_min_points:
+            return None
+        rows_with_paint = np.count_nonzero(np.bincount(np.rint(v).astype(int)))
+        v_lo, v_hi = float(v.min()), float(v.max())
+        coverage = rows_with_paint / (v_hi - v_lo + 1)
+        v_lo = max(v_lo - cfg.extrapolate_px, 0.0)
+        v_hi = min(v_hi + cfg.extrapolate_px, height - 1.0)
+        rows = np.arange(v_lo, v_hi + 1e-9, cfg.sample_step_px)
+        if rows[-1] < v_hi:
+            rows = np.append(rows, v_hi)
+        cols = np.polyval(coeffs, rows)
+        px = np.stack([cols, rows], axis=1)
+        mpp = cfg.metres_per_pixel
+        metres = np.stack([(height / 2 - rows) * mpp, (width / 2 - cols) * mpp], axis=1)
+        boundary = DetectedBoundary(coeffs=coeffs, v_min=v_lo, v_max=v_hi,
+                                    dashed=coverage < cfg.solid_coverage, coverage=coverage,
+                                    points_px=px, points_m=metres)
+        return boundary, int(len(u))
+
+    def _confidence(self, lane, boundaries: list[DetectedBoundary], at_ego: list[float],
+                    crossing: list[bool]) -> float:
+        """Paint found along the ego lane's two boundaries × plausible width × solid edges."""
+        cfg = self.config
+        if lane.index is None or lane.left_u is None or lane.right_u is None:
+            return 0.0
+        near = {u: b for u, b, c in zip(at_ego, boundaries, crossing, strict=True) if c}
+        evidence = []
+        for u in (lane.left_u, lane.right_u):
+            b = near.get(u)
+            expected = cfg.dashed_coverage if b is not None and b.dashed else 1.0
+            evidence.append(min(b.coverage / expected, 1.0) if b is not None else 0.0)
+        width_m = (lane.right_u - lane.left_u) * cfg.metres_per_pixel
+        lo, hi = cfg.lane_width_m
+        plausible = 1.0 if lo <= width_m <= hi else 0.3
+        edges = 1.0 if lane.solid_left and lane.solid_right else 0.7
+        return float(np.mean(evidence) * plausible * edges)
+
+
+def _merge_paths(paths: np.ndarray, margin_px: float, drift: list[float]) -> np.ndarray:
+    """Join searches that ran along the same line.
+
+    Two paths are one line if they share a band and stay within ``margin_px`` of
+    each other on every band they share — or, if they share none (a line lost
+    behind a vehicle or worn paint and found again further on), if one path's
+    end, carried across the gap along the road's lean (``drift``), lands within
+    ``margin_px`` of the other's start. The first keeps the line, filled in with
+    the second's bands.
+    """
+    merged: list[np.ndarray] = []
+    for path in paths:
+        for kept in merged:
+            if _same_path(kept, path, margin_px, drift):
+                kept[np.isnan(kept)] = path[np.isnan(kept)]
+                break
+        else:
+            merged.append(path.copy())
+    return np.array(merged)
+
+
+def _same_path(a: np.ndarray, b: np.ndarray, margin_px: float, drift: list[float]) -> bool:
+    shared = ~np.isnan(a) & ~np.isnan(b)
+    if shared.any():
+        return bool(np.all(np.abs(a[shared] - b[shared]) <= margin_px))
+    in_a, in_b = np.flatnonzero(~np.isnan(a)), np.flatnonzero(~np.isnan(b))
+    if not len(in_a) or not len(in_b):
+        return False
+    upper, lower = (a, b) if in_a[-1] < in_b[0] else (b, a)
+    end = int(np.flatnonzero(~np.isnan(upper))[-1])
+    start = int(np.flatnonzero(~np.isnan(lower))[0])
+    if start < end:
+        return False  # interleaved bands: two lines side by side, not one
+    carried = upper[end] + sum(drift[end + 1:start + 1])
+    return abs(carried - lower[start]) <= margin_px
+
+
+class _Windows:
+    """Sliding windows over per-band cumulative column histograms (plain lists: tiny, hot)."""
+
+    def __init__(self, cum_n: list[list[float]], cum_s: list[list[float]], width: int,
+                 margin_px: float, min_points: int) -> None:
+        self.cum_n, self.cum_s, self.width = cum_n, cum_s, width
+        self.margin, self.min_points = margin_px, min_points
+        self.bands = len(cum_n)
+        self.drift = [0.0] * self.bands  # drift[b]: the road's sideways move from b - 1 to b
+
+    def count(self, band: int, lo: float, hi: float) -> float:
+        a = min(max(math.ceil(lo - 0.5), 0), self.width)
+        b = min(max(math.floor(hi + 0.5), 0), self.width)
+        return self.cum_n[band][b] - self.cum_n[band][a]
+
+    def centroid(self, band: int, lo: float, hi: float) -> float | None:
+        """Mean column of the points in columns ``[lo, hi]`` of ``band``; None if too few."""
+        a = min(max(math.ceil(lo - 0.5), 0), self.width)
+        b = min(max(math.floor(hi + 0.5), 0), self.width)
+        n = self.cum_n[band][b] - self.cum_n[band][a]
+        if n < self.min_points:
+            return None
+        return (self.cum_s[band][b] - self.cum_s[band][a]) / n
+
+    def densest_band(self, col: float, lo_b: int, hi_b: int) -> tuple[int, float] | None:
+        """The band of ``lo_b..hi_b`` with most points around ``col``, and their centroid."""
+        best = max(range(lo_b, hi_b + 1), key=lambda b: self.count(b, col - 1.5, col + 1.5))
+        found = self.centroid(best, col - self.margin, col + self.margin)
+        return None if found is None else (best, found)
+
+    def learn_drift(self, col: float, b0: int, max_missed: int) -> None:
+        """Follow one line (the strongest seed) and take its shape as the road's.
+
+        Lane lines run parallel, so how that line moves sideways from band to band
+        is the prior of every other window: a dashed line's window then crosses a
+        gap, or a vehicle hiding the paint, along the road instead of drifting
+        onto the neighbouring line. Bands the line was not found in take the
+        nearest known step.
+        """
+        path = self.follow(col, b0, max_missed)
+        known = [b for b, c in enumerate(path) if not math.isnan(c)]
+        if len(known) < 2:
+            return
+        drift = [0.0] * self.bands
+        for a, b in zip(known, known[1:], strict=False):
+            for k in range(a + 1, b + 1):
+                drift[k] = (path[b] - path[a]) / (b - a)
+        first, last = known[0] + 1, known[-1]
+        self.drift = [drift[min(max(b, first), last)] for b in range(self.bands)]
+
+    def follow(self, col: float, b0: int, max_missed: int) -> list[float]:
+        """Window centre per band of the search from ``col`` in band ``b0``, up and down."""
+        path = [math.nan] * self.bands
+        path[b0] = col
+        for step in (-1, 1):
+            history = [(b0, col)]  # the last two windows with points, newest last
+            centre, missed = col, 0
+            b = b0 + step
+            while 0 <= b < self.bands and missed < max_missed:
+                if len(history) == 2 and abs(b - history[0][0]) <= 3:
+                    # This line's own last windows say where it goes (solid lines steer
+                    # themselves, an on-ramp joins at its own angle) ...
+                    (b1, c1), (b2, c2) = history
+                    predicted = c2 + (c2 - c1) / (b2 - b1) * (b - b2)
+                else:  # ... else the road's lean.
+                    predicted = centre + (self.drift[b] if step > 0 else -self.drift[b + 1])
+                found = self.centroid(b, predicted - self.margin, predicted + self.margin)
+                if found is None:
+                    centre, missed = predicted, missed + 1
+                else:
+                    centre, missed = found, 0
+                    history = [history[-1], (b, found)]
+                    path[b] = found
+                b += step
+        return path
+
+
+def _histogram_peaks(counts: np.ndarray, sums: np.ndarray, min_points: int,
+                     separation_px: float) -> list[float]:
+    """Seed columns: centroids of column-histogram peaks, strongest first.
+
+    ``counts`` / ``sums``: points and their summed columns per column. Peaks
+    closer than ``separation_px`` to a stronger one are skipped.
+    """
+    near = np.convolve(counts, [1, 1, 1], mode="same")  # points within ±1 px of each column
+    near_sum = np.convolve(sums, [1, 1, 1], mode="same")
+    left = np.concatenate([[-1], near[:-1]])
+    right = np.concatenate([near[1:], [-1]])
+    candidates = np.flatnonzero((near >= min_points) & (near >= left) & (near >= right))
+    peaks: list[float] = []
+    for col in candidates[np.argsort(-near[candidates], kind="stable")]:
+        centre = float(near_sum[col] / near[col])
+        if all(abs(centre - p) >= separation_px for p in peaks):
+            peaks.append(centre)
+    return peaks
+
+
+def _polyfit(v: np.ndarray, u: np.ndarray, degree: int, v_centre: float) -> np.ndarray:
+    """Least-squares ``u(v)`` coefficients in ``v`` (highest power first, as ``np.polyval``).
+
+    Normal equations on ``v - v_centre`` (for conditioning) from power sums,
+    solved in plain Python — a few microseconds for these 2×2 to 4×4 systems,
+    against np.polyfit's SVD — then expanded back to powers of ``v``.
+    """
+    x = v - v_centre
+    n = degree + 1
+    power = np.ones_like(x)
+    sums, rhs = [float(len(x))], [float(u.sum())]
+    for k in range(1, 2 * degree + 1):
+        power = power * x
+        sums.append(float(power.sum()))
+        if k <= degree:
+            rhs.append(float(power @ u))
+    rows = [[sums[i + j] for j in range(n)] + [rhs[i]] for i in range(n)]
+    for i in range(n):  # Gauss-Jordan with partial pivoting
+        pivot = max(range(i, n), key=lambda r: abs(rows[r][i]))
+        rows[i], rows[pivot] = rows[pivot], rows[i]
+        if abs(rows[i][i]) < 1e-12:
+            raise np.linalg.LinAlgError("singular fit")
+        for r in range(n):
+            if r != i:
+                f = rows[r][i] / rows[i][i]
+                rows[r] = [a - f * b for a, b in zip(rows[r], rows[i], strict=True)]
+    c = [rows[i][n] / rows[i][i] for i in range(n)]  # lowest power first, in x
+    out = [0.0] * n
+    for k, ck in enumerate(c):  # (v - vc)^k = Σ_j C(k, j) v^j (-vc)^(k-j)
+        for j in range(k + 1):
+            out[j] += ck * math.comb(k, j) * (-v_centre) ** (k - j)
+    return np.array(out[::-1])
+
+
+def _horner(coeffs: np.ndarray, x: float) -> float:
+    """``np.polyval`` for one number, without numpy's per-call overhead."""
+    out = 0.0
+    for c in coeffs.tolist():
+        out = out * x + c
+    return out
+
+
+def _drop_duplicates(fitted: list[tuple[DetectedBoundary, int]], height: int,
+                     tolerance_px: float) -> list[DetectedBoundary]:
+    """Strongest first, drop fits within ``tolerance_px`` (mean over shared rows) of a kept one."""
+    fitted = sorted(fitted, key=lambda f: -f[1])
+    rows = np.arange(0.0, height, 8.0)
+    cols = np.array([b.u_at(rows) for b, _ in fitted])
+    diff = np.abs(cols[:, None, :] - cols[None, :, :])
+    shared = ~np.isnan(diff)
+    count = shared.sum(axis=2)
+    mean = np.where(shared, diff, 0.0).sum(axis=2) / np.maximum(count, 1)
+    same = (count >= 2) & (mean < tolerance_px)
+    kept: list[int] = []
+    for i in range(len(fitted)):
+        if not any(same[i, j] for j in kept):
+            kept.append(i)
+    return [fitted[i][0] for i in kept]
