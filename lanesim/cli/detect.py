@@ -143,8 +143,13 @@ def _main_scenario(options: argparse.Namespace) -> int:
 
     from lanesim.augment import preset
     from lanesim.lanes.score import summarise
+    from lanesim.registry import parse_spec
+    from lanesim.scenario import load_scenario
 
-    preset(options.augment)  # a bad preset name fails before anything runs
+    # Mistakes fail before anything is written or run.
+    preset(options.augment)
+    parse_spec(options.agent)
+    load_scenario(options.source)
     if not options.tolerance_m > 0:
         raise LanesimError("--tolerance-m", f"{options.tolerance_m} is not positive",
                            "give a distance in metres, e.g. 0.5")

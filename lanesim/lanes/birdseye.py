@@ -6,23 +6,30 @@ The seed pipeline, in order, every number in :class:`BirdsEyeConfig`:
 2. **Canny** (50, 150);
 3. **region of interest**: a polygon (the whole frame by default) minus the
    ego's own rectangle, whose sides would read as lane lines;
-4. **marking filter**: an edge is kept only next to a thin bright ridge — a pixel
-   brighter than both pixels ``ridge_offset_px`` to its left and right. Paint is
-   narrower than that; a car, a shadow's edge or the road's edge is a one-sided
-   step and drops out. (Turn it off to get the bare seed.)
-5. **probabilistic Hough** (ρ 2 px, θ 1°) and only segments within
+4. **marking filter**: an edge is kept only just left of a thin bright ridge — a
+   pixel brighter than both pixels ``ridge_offset_px`` to its left and right.
+   Paint is narrower than that; a car's side, a shadow's edge or the road's
+   edge is a one-sided step and drops out. One edge (the paint's left side)
+   places a line as well as two and halves the Hough work
+   (``both_paint_edges`` keeps both; ``marking_filter = False`` is the bare seed);
+5. **probabilistic Hough** (ρ 2 px, θ 1°), keeping segments within
    ``max_angle_deg`` of the frame's vertical: the frame is heading-up, so the
-   road runs up it;
-6. **grouping**: the segments are sampled into points; column histograms of the
-   points near the ego's row (then near the top and bottom, for lines that do
-   not reach the ego) give seeds, and a sliding window per seed climbs up and
-   down the frame band by band, each window centred where its trend predicts,
-   re-centred on the points it catches (the search of the "advanced lane
-   finding" pipelines, run on Hough points rather than raw pixels);
-7. **fit**: a polynomial ``u(v)`` (straight line when short, quadratic by
-   default) fitted to the group's points, refitted on the points within
-   ``inlier_px`` — a quadratic follows the bundled roads' 400 m curves to a
-   few centimetres over the 100 m view;
+   road runs up it. Each segment is moved sideways onto the paint's centre
+   (its brightest pixel, to a fraction of a pixel);
+6. **grouping**: the segments are sampled into points one row apart; column
+   histograms of the points near the ego's row (then nearer the top and
+   bottom, for lines that do not reach the ego) give seeds, and a sliding
+   window per seed climbs up and down the frame band by band — the search of
+   the "advanced lane finding" pipelines, run on Hough points. A window goes
+   where its line's last two windows point, or, after a gap (dashes, a vehicle
+   on the paint), along the road's lean learnt from the strongest line. Searches
+   that ran along the same line, also across a long gap, are joined;
+7. **fit**: each group's ``u(v)``: the best-supported line gets its own
+   polynomial (quadratic; a straight line when short), refitted on the points
+   within ``inlier_px`` — a quadratic follows the bundled roads' 400 m curves
+   to a few centimetres over the 100 m view. Every other line takes that shape
+   shifted sideways when it explains its points (lane lines are parallel: a few
+   worn dashes cannot tilt their line), else its own polynomial (an on-ramp);
 8. **read-out**: solid or dashed from how many rows show paint, lane index and
    offset from the boundaries at the ego's row (:func:`~lanesim.lanes.types.ego_lane`),
    and a confidence.
@@ -150,6 +157,9 @@ class BirdsEyeDetector:
     def __init__(self, config: BirdsEyeConfig | None = None) -> None:
         self.config = config or BirdsEyeConfig()
         self._roi_cache: dict[tuple[int, int], np.ndarray] = {}
+        k = self.config.ridge_offset_px
+        self._sides = np.zeros((1, 2 * k + 1), np.uint8)
+        self._sides[0, [0, -1]] = 1
         if self.config.both_paint_edges:  # edges up to 2 px either side of paint
             self._dilate, self._anchor = np.ones((1, 5), np.uint8), (2, 0)
         else:  # edges up to 3 px left of paint
@@ -277,14 +287,12 @@ class BirdsEyeDetector:
         return mask
 
     def _ridge_gate(self, blurred: np.ndarray) -> np.ndarray:
-        """255 within 2 px of a pixel brighter than its neighbours ``ridge_offset_px`` away."""
+        """255 next to a pixel brighter than both pixels ``ridge_offset_px`` to its sides."""
         cfg = self.config
-        k = cfg.ridge_offset_px
-        b = blurred.astype(np.int16)
-        side = np.empty_like(b)
-        side[:, k:-k] = np.maximum(b[:, :-2 * k], b[:, 2 * k:])
-        side[:, :k] = side[:, -k:] = 32767
-        ridge = ((b - side) >= cfg.ridge_min_gray).astype(np.uint8) * 255
+        # max(b[u - k], b[u + k]) in one call: a dilation whose kernel is its two ends.
+        side = cv2.dilate(blurred, self._sides, borderType=cv2.BORDER_CONSTANT, borderValue=255)
+        _, ridge = cv2.threshold(cv2.subtract(blurred, side), cfg.ridge_min_gray - 1, 255,
+                                 cv2.THRESH_BINARY)
         return cv2.dilate(ridge, self._dilate, anchor=self._anchor)
 
     # -- step 6: grouping with sliding windows --------------------------------
@@ -323,14 +331,11 @@ class BirdsEyeDetector:
             seed_v = seed_frac * height
             lo_b = max(int((seed_v - cfg.seed_band_px / 2) // band_h), 0)
             hi_b = min(int((seed_v + cfg.seed_band_px / 2) // band_h), n_bands - 1)
+            found = np.array([p[lo_b:hi_b + 1] for p in paths]).ravel()
             peaks = _histogram_peaks(counts[lo_b:hi_b + 1].sum(axis=0),
                                      sums[lo_b:hi_b + 1].sum(axis=0), cfg.seed_min_points,
-                                     separation_px)
-            found = np.array([p[lo_b:hi_b + 1] for p in paths]).ravel()
-            found = found[~np.isnan(found)]
+                                     separation_px, found[~np.isnan(found)])
             for peak in peaks:
-                if len(found) and np.min(np.abs(found - peak)) < separation_px:
-                    continue  # a line already found
                 # A leaning line crosses the peak's column in one band only: start there.
                 start = windows.densest_band(peak, lo_b, hi_b)
                 if start is None:
@@ -385,21 +390,25 @@ class BirdsEyeDetector:
         span = float(v.max() - v.min())
         if span * cfg.metres_per_pixel < cfg.min_length_m:
             return None
-        degree = cfg.poly_degree if span >= cfg.straight_below_px else 1
-        coeffs = _polyfit(v, u, degree, height / 2)
-        inliers = np.abs(np.polyval(coeffs, v) - u) <= cfg.inlier_px
-        kept = int(np.count_nonzero(inliers))
-        if max(degree + 1, len(u) // 3) <= kept < len(u):
-            coeffs = _polyfit(v[inliers], u[inliers], degree, height / 2)
-            inliers = np.abs(np.polyval(coeffs, v) - u) <= cfg.inlier_px
-            kept = int(np.count_nonzero(inliers))
+        coeffs = inliers = None
         if road is not None:
             shape = np.polyval(road, v)
             near = np.abs(shape + float(np.median(u - shape)) - u) <= cfg.inlier_px
-            if np.count_nonzero(near) >= cfg.parallel_share * kept:
-                coeffs = road.copy()
-                coeffs[-1] += float(np.mean(u[near] - shape[near]))  # the shift, on inliers
-                inliers = near
+            parallel = road.copy()
+            parallel[-1] += float(np.mean(u[near] - shape[near])) if near.any() else 0.0
+            if np.count_nonzero(near) >= cfg.parallel_share * len(u):
+                coeffs, inliers = parallel, near  # explains (nearly) every point: done
+        if coeffs is None:
+            degree = cfg.poly_degree if span >= cfg.straight_below_px else 1
+            coeffs = _polyfit(v, u, degree, height / 2)
+            inliers = np.abs(np.polyval(coeffs, v) - u) <= cfg.inlier_px
+            kept = int(np.count_nonzero(inliers))
+            if max(degree + 1, len(u) // 3) <= kept < len(u):
+                coeffs = _polyfit(v[inliers], u[inliers], degree, height / 2)
+                inliers = np.abs(np.polyval(coeffs, v) - u) <= cfg.inlier_px
+                kept = int(np.count_nonzero(inliers))
+            if road is not None and np.count_nonzero(near) >= cfg.parallel_share * kept:
+                coeffs, inliers = parallel, near
         u, v = u[inliers], v[inliers]
         if len(v) < 2 * cfg.window_min_points:
             return None
@@ -493,12 +502,17 @@ class _Windows:
 
     def centroid(self, band: int, lo: float, hi: float) -> float | None:
         """Mean column of the points in columns ``[lo, hi]`` of ``band``; None if too few."""
-        a = min(max(math.ceil(lo - 0.5), 0), self.width)
-        b = min(max(math.floor(hi + 0.5), 0), self.width)
-        n = self.cum_n[band][b] - self.cum_n[band][a]
+        width = self.width
+        a = math.ceil(lo - 0.5)
+        a = 0 if a < 0 else width if a > width else a
+        b = math.floor(hi + 0.5)
+        b = 0 if b < 0 else width if b > width else b
+        cum_n = self.cum_n[band]
+        n = cum_n[b] - cum_n[a]
         if n < self.min_points:
             return None
-        return (self.cum_s[band][b] - self.cum_s[band][a]) / n
+        cum_s = self.cum_s[band]
+        return (cum_s[b] - cum_s[a]) / n
 
     def densest_band(self, col: float, lo_b: int, hi_b: int) -> tuple[int, float] | None:
         """The band of ``lo_b..hi_b`` with most points around ``col``, and their centroid."""
@@ -554,17 +568,21 @@ class _Windows:
 
 
 def _histogram_peaks(counts: np.ndarray, sums: np.ndarray, min_points: int,
-                     separation_px: float) -> list[float]:
+                     separation_px: float, taken: np.ndarray) -> list[float]:
     """Seed columns: centroids of column-histogram peaks, strongest first.
 
     ``counts`` / ``sums``: points and their summed columns per column. Peaks
-    closer than ``separation_px`` to a stronger one are skipped.
+    closer than ``separation_px`` to a stronger one, or to a ``taken`` column
+    (a line already followed), are skipped.
     """
     near = np.convolve(counts, [1, 1, 1], mode="same")  # points within ±1 px of each column
     near_sum = np.convolve(sums, [1, 1, 1], mode="same")
     left = np.concatenate([[-1], near[:-1]])
     right = np.concatenate([near[1:], [-1]])
     candidates = np.flatnonzero((near >= min_points) & (near >= left) & (near >= right))
+    if len(taken) and len(candidates):
+        gap = np.abs(candidates[:, None] - taken[None, :]).min(axis=1)
+        candidates = candidates[gap >= separation_px - 1]
     peaks: list[float] = []
     for col in candidates[np.argsort(-near[candidates], kind="stable")]:
         centre = float(near_sum[col] / near[col])

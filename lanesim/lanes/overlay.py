@@ -2,8 +2,9 @@
 
 The lines go onto a black layer that is added to the dimmed frame
 (``frame · 0.8 + layer · 1 + 1``), so they stay bright on any background.
-On bird's-eye frames the true boundaries (thin green) are drawn under the
-detected ones (magenta; dashed lines thinner than solid), with a caption of
+On bird's-eye frames the detected boundaries (magenta; dashed thinner than
+solid) carry the true ones as a thin green line on top — a green core inside
+the magenta where they agree, two lines where they do not — with a caption of
 the detected lane, offset and confidence and, when scored, the frame's accuracy.
 """
 
@@ -64,13 +65,13 @@ def draw_lanes(frame: np.ndarray, detection: LaneDetection | None,
         # Pixel centres: frame pixel u covers scaled pixels [u·s, u·s + s).
         return (np.asarray(px) + 0.5) * scale - 0.5
 
-    if truth is not None:
-        for b in truth.boundaries:
-            _polyline(layer, to_scaled(b.points_px), style.true_rgb, 1)
     if detection is not None:
         for b in detection.boundaries:
             width = max(style.solid_px // 2, 1) if b.dashed else style.solid_px
-            _polyline(layer, to_scaled(b.points_px), style.detected_rgb, width)
+            _polyline(layer, to_scaled(b.points_px), style.detected_rgb, width * scale)
+    if truth is not None:  # on top, thin: a green core inside the magenta where they agree
+        for b in truth.boundaries:
+            _polyline(layer, to_scaled(b.points_px), style.true_rgb, 1)
     out = blend(frame, layer, style)
     if style.caption and detection is not None:
         lane = "?" if detection.ego_lane_index is None else str(detection.ego_lane_index)
