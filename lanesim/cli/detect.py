@@ -6,7 +6,7 @@ N decisions' frames and scores each one against the network's true lanes.
 It writes ``DIR/frames.csv`` (one row per frame), ``DIR/summary.csv`` (accuracy,
 FP and FN rates at 0.5 m and at TuSimple's 20 px @ 1280, ego-lane-index accuracy,
 offset error, ms per frame) and ``DIR/overlays/frame_NNNNN.png`` (detected
-boundaries magenta over the true ones in green). ``--augment`` renders honest
+boundaries magenta, the true ones a thin green line on top). ``--augment`` renders honest
 frames: worn paint, noise, brightness, shadows, occluding vehicles.
 
 ``lanesim detect IMAGE_OR_VIDEO --out FILE`` runs the seed pipeline on an
