@@ -15,7 +15,6 @@ import dataclasses
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Literal
 
 from lanesim import config
 from lanesim.config import option
