@@ -24,6 +24,10 @@ bench: $(STAMP)
 	$(PY) tools/bench_sim.py
 	$(PY) tools/bench_env.py
 	$(PY) tools/bench_batch.py
+	$(PY) tools/bench_render.py
+	$(PY) tools/bench_lanes.py
+	$(PY) tools/bench_train.py
+	$(PY) tools/bench_distributed.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check lanesim agents tools tests
