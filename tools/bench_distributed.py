@@ -4,8 +4,8 @@ Part 1, collection: env steps per second gathered with 1 and 2 actors on a local
 Ray (the sum over actors, from the training log), and the learner's updates/s.
 Part 2, learning: the same step budget trained single-process and with 2 actors;
 for each, the wall time and env steps at which the rolling mean speed of the last
-20 training episodes first reaches ``--threshold-kmh``, plus both learning
-curves in one PNG. Run:
+20 training episodes first reaches ``--threshold-kmh``, the final model's
+greedy mean speed on held-out seeds, and both learning curves in one PNG. Run:
 ``.venv/bin/python tools/bench_distributed.py [--collect-steps 3000] [--budget 40000]``.
 """
 
@@ -20,7 +20,9 @@ from pathlib import Path
 import pandas as pd
 
 from agents.distributed import DistributedConfig, train_distributed
-from agents.dqn import DQNConfig, train
+from agents.dqn import DQNConfig, load_policy, scenario_overrides, train
+from lanesim.env import HighwayEnv
+from lanesim.runner import run_episode
 
 
 def config(steps: int, **changes) -> DQNConfig:
@@ -28,6 +30,18 @@ def config(steps: int, **changes) -> DQNConfig:
                 learning_starts=2_000, test_episodes=0, checkpoint_every=10**9, seed=5)
     base.update(changes)
     return DQNConfig(**base)
+
+
+def held_out_speed(folder: Path, episodes: int) -> float:
+    """Greedy mean speed of the run's final checkpoint on seeds 100, 101, ..."""
+    cfg = config(1)
+    env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))
+    try:
+        policy = load_policy(str(folder / "checkpoint.pt"), env.observation_space)
+        speeds = [run_episode(env, policy, 100 + k, 0)["avg_speed_kmh"] for k in range(episodes)]
+    finally:
+        env.close()
+    return sum(speeds) / len(speeds)
 
 
 def run(kind: str, steps: int, folder: Path, actors: int = 2) -> tuple[pd.DataFrame, float]:
@@ -59,6 +73,7 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=40000)
     parser.add_argument("--threshold-kmh", type=float, default=85.0)
     parser.add_argument("--skip-learning", action="store_true")
+    parser.add_argument("--eval-episodes", type=int, default=8)
     args = parser.parse_args()
     print(f"highway3/dense, sensor input, compact network; {platform.machine()}, "
           f"{platform.python_version()}")
@@ -78,14 +93,16 @@ def main() -> None:
     print(f"\nsame budget ({args.budget} env steps): first time the mean speed of the last 20 "
           f"training episodes reaches {args.threshold_kmh:g} km/h")
     print(f"{'trainer':22s} {'wall s':>8s} {'at step':>8s} {'at wall s':>10s} "
-          f"{'final mean km/h':>16s}")
+          f"{'last 20 train km/h':>19s} {'held-out km/h':>14s}")
     for kind, label in (("single", "single process, 1 env"), ("ray", "Ray, 2 actors")):
         with tempfile.TemporaryDirectory() as tmp:
             log, wall = run(kind, args.budget, Path(tmp))
+            held_out = held_out_speed(Path(tmp), args.eval_episodes)
         curves[label] = log
         step, at_wall = first_reach(log, args.threshold_kmh)
         final = log["avg_speed_kmh"].tail(20).mean()
-        print(f"{label:22s} {wall:8.0f} {step:8.0f} {at_wall:10.0f} {final:16.1f}")
+        print(f"{label:22s} {wall:8.0f} {step:8.0f} {at_wall:10.0f} {final:19.1f} "
+              f"{held_out:14.1f}")
     import matplotlib
 
     matplotlib.use("Agg")
