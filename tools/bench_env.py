@@ -6,7 +6,9 @@ excluded), next to the floor: SUMO's bare ``simulationStep`` for the same
 simulated time. Second, a per-part breakdown in microseconds per decision,
 timing each part of one decision separately on the same traffic: SUMO stepping
 (with the per-step collision/teleport checks), reading the subscriptions, the
-render (full frame + 80×80 grayscale), the 360-ray sensor and the KPI update.
+render (full frame + 80×80 grayscale), the 360-ray sensor, the KPI update and
+lane detection on the full frame (run only when ``[observation] lane_detection``
+is on, so it is listed apart).
 Medians over repeats. Run: ``.venv/bin/python tools/bench_env.py``.
 """
 
@@ -20,6 +22,7 @@ import time
 from lanesim.actions import Action
 from lanesim.env import HighwayEnv
 from lanesim.kpi import KpiTracker
+from lanesim.lanes import BirdsEyeConfig, BirdsEyeDetector
 from lanesim.render import observation_image
 
 MODES = {
@@ -47,13 +50,15 @@ def breakdown(decisions: int, seed: int) -> dict[str, float]:
     env = HighwayEnv("highway3/dense", ego_driver="sumo",
                      overrides={"episode": {"duration_s": 3600.0}})
     parts: dict[str, list[float]] = {k: [] for k in
-                                     ("sumo steps", "subscription read", "render", "sensor", "kpi")}
+                                     ("sumo steps", "subscription read", "render", "sensor", "kpi",
+                                      "lane detection")}
     bare: list[float] = []
     try:
         env.reset(seed=seed)
         sim, steps = env._sim, env.scenario.steps_per_decision
         kpi = KpiTracker(env.network, env.route)
         kpi.start(env._snap)
+        detector = BirdsEyeDetector(BirdsEyeConfig())
         for _ in range(decisions):
             t0 = time.perf_counter()
             sim.advance(steps)  # includes one subscription read at the end
@@ -67,6 +72,8 @@ def breakdown(decisions: int, seed: int) -> dict[str, float]:
             t4 = time.perf_counter()
             kpi.update(snap)
             t5 = time.perf_counter()
+            detector.detect(frame)
+            parts["lane detection"].append(time.perf_counter() - t5)
             parts["sumo steps"].append((t1 - t0) - (t2 - t1))
             parts["subscription read"].append(t2 - t1)
             parts["render"].append(t3 - t2)
@@ -109,7 +116,7 @@ def main() -> None:
           f"~{parts['_neighbours']:.0f} within 100 m of the ego")
     sim_us = parts["sumo steps"]
     for name in ("sumo steps", "subscription read", "render", "sensor", "kpi",
-                 "bare simulationStep × 5"):
+                 "lane detection", "bare simulationStep × 5"):
         print(f"  {name:26s} {parts[name]:9.0f}")
     obs_us = parts["subscription read"] + parts["render"] + parts["sensor"] + parts["kpi"]
     print(f"  {'observation work':26s} {obs_us:9.0f}   = {obs_us / sim_us:.0%} of SUMO stepping")
