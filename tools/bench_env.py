@@ -37,10 +37,15 @@ def decisions_per_s(parts: dict, decisions: int, seed: int) -> float:
                                                   "episode": {"duration_s": 3600.0}})
     try:
         env.reset(seed=seed)
-        t0 = time.perf_counter()
+        busy = 0.0
         for k in range(decisions):
-            env.step(Action.FASTER if k % 4 == 0 else Action.IDLE)
-        return decisions / (time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(Action.FASTER if k % 4 == 0
+                                                      else Action.IDLE)
+            busy += time.perf_counter() - t0
+            if terminated or truncated:  # the end of the road: resets are not timed
+                env.reset(seed=seed + 1000 + k)
+        return decisions / busy
     finally:
         env.close()
 
@@ -65,6 +70,8 @@ def breakdown(decisions: int, seed: int) -> dict[str, float]:
             t1 = time.perf_counter()
             snap = sim.snapshot([], False, False)
             t2 = time.perf_counter()
+            if snap.ego is None or snap.ego.road_id == env.route[-1]:
+                break  # the last kilometre: enough samples, and the ego may arrive
             frame = env.renderer.render(snap.ego, snap.neighbours)
             observation_image(frame, 80)
             t3 = time.perf_counter()
