@@ -190,8 +190,10 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
         def epsilon_for(i: int) -> float:
             if run.step < run.observe_until:
                 return 1.0
-            # Ape-X's fixed ladder, never above the single-process schedule.
-            return min(epsilons[i], linear_epsilon(cfg, run.step)) if dist.actors > 1 \
+            # The single-process schedule while it is above the actor's rung of the
+            # Ape-X ladder, then the rung: early on every actor explores as much as
+            # one env would; later they span greedy to exploratory.
+            return max(epsilons[i], linear_epsilon(cfg, run.step)) if dist.actors > 1 \
                 else linear_epsilon(cfg, run.step)
 
         pending = {actors[i].collect.remote(dist.collect_steps, epsilon_for(i), weights): i
