@@ -117,8 +117,9 @@ def main() -> None:
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig("distributed_vs_single.png", dpi=110)
-    print("curves: distributed_vs_single.png")
+    Path("runs").mkdir(exist_ok=True)
+    fig.savefig("runs/distributed_vs_single.png", dpi=110)
+    print("curves: runs/distributed_vs_single.png")
 
 
 if __name__ == "__main__":
