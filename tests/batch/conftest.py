@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import shutil
 import sys
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,35 +11,6 @@ import pytest
 from batch_helpers import HERE, SMALL, write_spec
 
 from lanesim import cli
-
-
-@dataclass
-class CliResult:
-    status: int
-    out: str
-    err: str
-
-    def error_line(self) -> str:
-        lines = self.err.strip().splitlines()
-        assert len(lines) == 1, f"expected one stderr line, got {lines!r}"
-        assert lines[0].startswith("lanesim: error: "), lines[0]
-        return lines[0]
-
-
-@pytest.fixture
-def run_cli(capsys) -> Callable[..., CliResult]:
-    """``lanesim.cli.main(args)`` in-process, with status, stdout and stderr."""
-
-    def run(*args) -> CliResult:
-        capsys.readouterr()
-        try:
-            status = cli.main([str(a) for a in args])
-        except SystemExit as stop:
-            status = int(stop.code or 0)
-        captured = capsys.readouterr()
-        return CliResult(status, captured.out, captured.err)
-
-    return run
 
 
 @dataclass

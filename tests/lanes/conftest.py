@@ -10,7 +10,7 @@ import pytest
 from lanesim.network import RoadNetwork
 from lanesim.render import BirdsEyeRenderer
 from lanesim.roads import bundled_net_path
-from lanesim.sumo.simulation import EgoState, Neighbours
+from lanesim.sumo.simulation import EgoState
 
 EGO_LEN, EGO_WID = 4.5, 1.8
 
@@ -48,20 +48,6 @@ def ego_on_lane(network: RoadNetwork, lane_id: str, s_m: float, left_m: float = 
     return ego_at(centre, heading, lane.index, lane_id, lane.edge_id)
 
 
-def vehicles(*specs) -> Neighbours:
-    """Neighbours from (centre_xy, angle_deg, length_m, width_m, type_id) tuples."""
-    n = len(specs)
-    centre = np.array([s[0] for s in specs], dtype=float).reshape(n, 2)
-    angle = np.array([s[1] for s in specs], dtype=float)
-    length = np.array([s[2] for s in specs], dtype=float)
-    front = centre + np.stack([np.sin(np.radians(angle)), np.cos(np.radians(angle))], 1) \
-        * length[:, None] / 2
-    return Neighbours(
-        ids=tuple(f"v{i}" for i in range(n)), front_xy_m=front, angle_deg=angle,
-        speed_mps=np.zeros(n), length_m=length,
-        width_m=np.array([s[3] for s in specs], dtype=float),
-        lane_index=np.zeros(n, dtype=int), lane_pos_m=np.zeros(n),
-        road_ids=("e",) * n, type_ids=tuple(s[4] for s in specs))
 
 
 @pytest.fixture(scope="session")

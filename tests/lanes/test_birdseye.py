@@ -11,8 +11,9 @@ from lanesim.lanes.overlay import draw_lanes
 from lanesim.lanes.score import score_frame
 from lanesim.lanes.truth import LaneTruth
 from lanesim.render import BirdsEyeRenderer
+from tests.scene import vehicles
 
-from .conftest import ego_at, ego_on_lane, pose_on_lane, vehicles
+from .conftest import ego_at, ego_on_lane, pose_on_lane
 
 MPP = 0.3125
 

@@ -3,42 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-
-from lanesim import cli
-
-
-@dataclass
-class CliResult:
-    status: int
-    out: str
-    err: str
-
-    def error_line(self) -> str:
-        """The single stderr line a failed command must print."""
-        lines = self.err.splitlines()
-        assert len(lines) == 1, f"expected one stderr line, got {lines!r}"
-        assert lines[0].startswith("lanesim: error: "), lines[0]
-        return lines[0]
-
-
-@pytest.fixture
-def run_cli(capsys) -> Callable[..., CliResult]:
-    """Call ``lanesim.cli.main(args)`` and capture its status, stdout and stderr."""
-
-    def run(*args: str | Path) -> CliResult:
-        capsys.readouterr()
-        try:
-            status = cli.main([str(a) for a in args])
-        except SystemExit as stop:  # argparse usage errors
-            status = int(stop.code or 0)
-        captured = capsys.readouterr()
-        return CliResult(status, captured.out, captured.err)
-
-    return run
 
 
 @pytest.fixture
