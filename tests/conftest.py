@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from lanesim import cli
-from lanesim.sumo import netconvert
+from tests.roads import build_lane_drop_road, build_straight_road
 
 
 @dataclass
@@ -43,39 +43,9 @@ def run_cli(capsys) -> Callable[..., CliResult]:
     return run
 
 
-def build_straight_road(folder: Path, lanes: int = 3, length_m: float = 2000.0,
-                        speed_mps: float = 30.0, lane_width_m: float = 3.2) -> Path:
-    """A straight one-edge road 'e' from x=0 to x=length_m (heading east)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "r.nod.xml").write_text(
-        f'<nodes><node id="a" x="0" y="0"/><node id="b" x="{length_m}" y="0"/></nodes>')
-    (folder / "r.edg.xml").write_text(
-        f'<edges><edge id="e" from="a" to="b" numLanes="{lanes}" speed="{speed_mps}" '
-        f'width="{lane_width_m}"/></edges>')
-    net = folder / "r.net.xml"
-    netconvert(["-n", str(folder / "r.nod.xml"), "-e", str(folder / "r.edg.xml"),
-                "-o", str(net)], "test road")
-    return net
-
-
 @pytest.fixture(scope="session")
 def straight_net(tmp_path_factory) -> Path:
     return build_straight_road(tmp_path_factory.mktemp("straight"))
-
-
-def build_lane_drop_road(folder: Path) -> Path:
-    """Edge 'a' (4 lanes, 1 km) joins edge 'b' (3 lanes, 1 km) heading east."""
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "d.nod.xml").write_text(
-        '<nodes><node id="n0" x="0" y="0"/><node id="n1" x="1000" y="0"/>'
-        '<node id="n2" x="2000" y="0"/></nodes>')
-    (folder / "d.edg.xml").write_text(
-        '<edges><edge id="a" from="n0" to="n1" numLanes="4" speed="30" width="3.2"/>'
-        '<edge id="b" from="n1" to="n2" numLanes="3" speed="30" width="3.2"/></edges>')
-    net = folder / "d.net.xml"
-    netconvert(["-n", str(folder / "d.nod.xml"), "-e", str(folder / "d.edg.xml"),
-                "-o", str(net)], "test road")
-    return net
 
 
 @pytest.fixture(scope="session")
