@@ -581,6 +581,8 @@ class TrainingLog:
         if not resume or not self.path.exists():
             with self.path.open("w", newline="") as f:
                 csv.DictWriter(f, fieldnames=self.FIELDS).writeheader()
+        else:
+            self._upgrade_columns()
         self.tb = None
         try:  # TensorBoard is optional
             from torch.utils.tensorboard import SummaryWriter
@@ -589,6 +591,20 @@ class TrainingLog:
         except Exception:
             self.tb = None
         self.recent: deque = deque(maxlen=20)
+
+    def _upgrade_columns(self) -> None:
+        """A log written by an older lanesim gets today's columns before rows are added."""
+        with self.path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            if reader.fieldnames == self.FIELDS:
+                return
+            rows = list(reader)
+        tmp = self.path.with_name(".training.csv.tmp")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(tmp, self.path)
 
     def episode(self, row: dict) -> None:
         with self.path.open("a", newline="") as f:

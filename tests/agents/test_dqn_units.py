@@ -94,3 +94,17 @@ def test_linear_epsilon_schedule():
     assert linear_epsilon(cfg, 350) == pytest.approx(0.55)
     assert linear_epsilon(cfg, 600) == pytest.approx(0.1)
     assert linear_epsilon(cfg, 1000) == pytest.approx(0.1)
+
+
+def test_training_log_from_an_older_version_gets_the_new_columns(tmp_path):
+    from agents.dqn import TrainingLog
+
+    (tmp_path / "training.csv").write_text("step,episode,return\n10,1,5.0\n")
+    log = TrainingLog(tmp_path, resume=True)
+    log.episode({"step": 20, "episode": 2, "return": 6.0, "avg_speed_kmh": 80.0,
+                 "overtakes": 1, "lane_changes": 0, "actor": 1})
+    import pandas as pd
+
+    df = pd.read_csv(tmp_path / "training.csv")
+    assert list(df.columns) == TrainingLog.FIELDS
+    assert df["step"].tolist() == [10, 20] and df["actor"].isna().tolist() == [True, False]
