@@ -101,3 +101,20 @@ def test_a_killed_actor_is_restarted_and_the_run_finishes(tmp_path, tiny):
     assert load_checkpoint(out)["step"] >= 2500
     log = pd.read_csv(out / "training.csv")
     assert log["actor_restarts"].max() == 1
+
+
+def test_a_stopped_ray_run_resumes_from_its_checkpoint(tmp_path, tiny):
+    out = tmp_path / "run"
+    first = subprocess.run(train_command(tiny, out, 300), capture_output=True, text=True,
+                           timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    saved = load_checkpoint(out)
+    resume = [a for a in train_command(tiny, out, 700) if a not in ("--out", str(out))]
+    resumed = subprocess.run([*resume, "--resume", str(out)], capture_output=True, text=True,
+                             timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    state = load_checkpoint(out)
+    assert state["step"] >= 700 and state["updates"] > saved["updates"]
+    assert state["episode"] > saved["episode"]
+    log = pd.read_csv(out / "training.csv")
+    assert log["step"].is_monotonic_increasing and log["step"].max() >= 700
