@@ -33,3 +33,13 @@ def build_lane_drop_road(folder: Path) -> Path:
         '<node id="n2" x="2000" y="0"/>',
         '<edge id="a" from="n0" to="n1" numLanes="4" speed="30" width="3.2"/>'
         '<edge id="b" from="n1" to="n2" numLanes="3" speed="30" width="3.2"/>')
+
+
+def short_highway3_scenario(folder: Path, density_veh_h_lane: float, warmup_s: float,
+                            duration_s: float) -> str:
+    """A highway3 scenario TOML with light warm-up and short episodes, for quick tests."""
+    path = folder / "short.toml"
+    path.write_text(f'[network]\nname = "highway3"\n[traffic]\n'
+                    f'density_veh_h_lane = {density_veh_h_lane:g}\nwarmup_s = {warmup_s:g}\n'
+                    f'[episode]\nduration_s = {duration_s:g}\n')
+    return str(path)

@@ -10,16 +10,14 @@ import torch
 
 from agents.dqn import DQNConfig, load_checkpoint, train
 from lanesim.cli import main
+from tests.roads import short_highway3_scenario
 
 TINY = {"episode": {"duration_s": 15.0}, "traffic": {"warmup_s": 20.0}}
 
 
 @pytest.fixture(scope="module")
 def tiny_scenario(tmp_path_factory):
-    path = tmp_path_factory.mktemp("scen") / "tiny.toml"
-    path.write_text('[network]\nname = "highway3"\n[traffic]\ndensity_veh_h_lane = 800\n'
-                    'warmup_s = 20\n[episode]\nduration_s = 15\n')
-    return str(path)
+    return short_highway3_scenario(tmp_path_factory.mktemp("scen"), 800, 20, 15)
 
 
 def config(scenario: str, obs: str, arch: str = "compact", steps: int = 200) -> DQNConfig:

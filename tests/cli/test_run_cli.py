@@ -11,14 +11,12 @@ import pytest
 
 from lanesim.cli import main
 from lanesim.runner import COLUMNS
+from tests.roads import short_highway3_scenario
 
 
 @pytest.fixture(scope="module")
 def short_scenario(tmp_path_factory):
-    path = tmp_path_factory.mktemp("scen") / "short.toml"
-    path.write_text('[network]\nname = "highway3"\n[traffic]\ndensity_veh_h_lane = 900\n'
-                    'warmup_s = 30\n[episode]\nduration_s = 12\n')
-    return str(path)
+    return short_highway3_scenario(tmp_path_factory.mktemp("scen"), 900, 30, 12)
 
 
 def test_run_writes_rows_and_a_watchable_video(tmp_path, short_scenario, capsys):

@@ -97,33 +97,28 @@ def test_a_lane_change_by_the_agent_counts_one():
     assert info["lane_index"] == 1
 
 
-def test_forced_crash_in_safety_none_ends_the_episode():
+def drive_faster_until_done(safety: str, duration_s: float) -> tuple[bool, dict]:
+    """Hold FASTER from the right lane of highway3/dense until the episode ends."""
     env = HighwayEnv("highway3/dense", overrides={
-        "ego": {"safety": "none", "start_lane": 0}, "episode": {"duration_s": 120.0},
-        "observation": {"image": False, "sensor": False}})
-    try:
-        env.reset(seed=0)
-        while True:
-            _, reward, terminated, truncated, info = env.step(Action.FASTER)
-            if terminated or truncated:
-                break
-    finally:
-        env.close()
-    assert terminated and info["reason"] == "collision"
-    assert info["kpi"]["collisions"] == 1
-    assert info["reward_terms"]["collision"] == pytest.approx(-10.0)
-
-
-def test_same_manoeuvre_in_safety_sumo_does_not_crash():
-    env = HighwayEnv("highway3/dense", overrides={
-        "ego": {"safety": "sumo", "start_lane": 0}, "episode": {"duration_s": 60.0},
+        "ego": {"safety": safety, "start_lane": 0}, "episode": {"duration_s": duration_s},
         "observation": {"image": False, "sensor": False}})
     try:
         env.reset(seed=0)
         while True:
             _, _, terminated, truncated, info = env.step(Action.FASTER)
             if terminated or truncated:
-                break
+                return terminated, info
     finally:
         env.close()
+
+
+def test_forced_crash_in_safety_none_ends_the_episode():
+    terminated, info = drive_faster_until_done("none", 120.0)
+    assert terminated and info["reason"] == "collision"
+    assert info["kpi"]["collisions"] == 1
+    assert info["reward_terms"]["collision"] == pytest.approx(-10.0)
+
+
+def test_same_manoeuvre_in_safety_sumo_does_not_crash():
+    _, info = drive_faster_until_done("sumo", 60.0)
     assert info["reason"] == "timeout" and info["kpi"]["collisions"] == 0

@@ -13,14 +13,12 @@ from lanesim.cli import main
 from lanesim.env import HighwayEnv
 from lanesim.lanes.monitor import KPI_COLUMNS
 from lanesim.runner import COLUMNS
+from tests.roads import short_highway3_scenario
 
 
 @pytest.fixture(scope="module")
 def short_scenario(tmp_path_factory):
-    path = tmp_path_factory.mktemp("scen") / "short.toml"
-    path.write_text('[network]\nname = "highway3"\n[traffic]\ndensity_veh_h_lane = 900\n'
-                    'warmup_s = 20\n[episode]\nduration_s = 4\n')
-    return str(path)
+    return short_highway3_scenario(tmp_path_factory.mktemp("scen"), 900, 20, 4)
 
 
 def test_env_runs_detection_each_decision(short_scenario):
