@@ -84,12 +84,13 @@ from lanesim.kpi import KpiTracker
 from lanesim.lanes.monitor import LaneMonitor
 from lanesim.network import RoadNetwork
 from lanesim.observations import DecisionView, build_parts
-from lanesim.render import BirdsEyeRenderer, RenderOptions, observation_image
+from lanesim.render import BirdsEyeRenderer, RenderOptions, gray, observation_renderer
 from lanesim.rewards import TERMS, DecisionOutcome, reward_terms
 from lanesim.scenario import Scenario, load_scenario
 from lanesim.sensor import RaySensor
 from lanesim.sumo import EgoState, Simulation, Snapshot, SumoConfig, sumo_version
 from lanesim.traffic import EGO_TYPE_ID, ego_route, write_route_file
+from lanesim.warmstate import WarmStates
 
 EGO_ID = "ego"
 SUMO_SEED_RANGE = 2**31 - 1
@@ -133,12 +134,15 @@ class HighwayEnv(gym.Env):
         self.renderer = BirdsEyeRenderer(self.network, dataclasses.replace(
             render_options or RenderOptions(), size_px=obs.render_size_px,
             metres_per_pixel=obs.metres_per_pixel))
+        # The observation image is drawn at its own size; the full frame only when a
+        # video, render() or lane detection asks for it.
+        self._image_renderer = (observation_renderer(self.network, self.renderer.options,
+                                                     obs.image_size_px) if obs.image else None)
         self.lane_monitor = (LaneMonitor(self.network, self.renderer) if obs.lane_detection
                              else None)
         self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
                                 network=self.network)
-        self._parts = build_parts(obs, lambda f: observation_image(f, obs.image_size_px),
-                                  self.sensor)
+        self._parts = build_parts(obs, self._observation_image, self.sensor)
         if not self._parts:
             raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
                                "set at least one of image, sensor, ego to true")
@@ -150,6 +154,7 @@ class HighwayEnv(gym.Env):
         self._sim = Simulation(backend=backend, gui=gui)
         self._folder: Path | None = None
         self._route_file: Path | None = None
+        self._warm_states: WarmStates | None = None
         self._snap: Snapshot | None = None
         self._ego: EgoState | None = None
         self._frame: np.ndarray | None = None
@@ -167,14 +172,15 @@ class HighwayEnv(gym.Env):
             self._folder = Path(tempfile.mkdtemp(prefix="lanesim-"))
             self._route_file = write_route_file(sc, self.network, self._folder)
         self._wall_start = time.perf_counter()
-        self._sim.start(SumoConfig(
-            net_file=sc.network_file, route_files=(self._route_file,), seed=self.sumo_seed,
-            step_length_s=sc.episode.step_length_s,
-            lane_change_duration_s=sc.episode.lane_change_duration_s,
-            time_to_teleport_s=sc.episode.time_to_teleport_s))
-        warmup_steps = round(sc.traffic.warmup_s / sc.episode.step_length_s)
-        if warmup_steps:
-            self._sim.advance(warmup_steps)
+        if sc.reset_mode == "warm_state":
+            if self._warm_states is None:
+                self._warm_states = WarmStates(sc, self._route_file)
+            self._warm_states.start(self._sim, self.sumo_seed, self._sumo_config)
+        else:
+            self._sim.start(self._sumo_config(self.sumo_seed, None))
+            warmup_steps = round(sc.traffic.warmup_s / sc.step_length_s)
+            if warmup_steps:
+                self._sim.advance(warmup_steps)
         first_edge = self.network.edges[self.route[0]]
         if sc.ego.start_lane == "random":
             lane = int(self.np_random.integers(0, first_edge.lane_count))
@@ -197,6 +203,8 @@ class HighwayEnv(gym.Env):
         self._frame = None
         if self.renderer.options.augment.per_frame:  # only then: default runs draw as before
             self.renderer.reseed(int(self.np_random.integers(0, 2**32)))
+            if self._image_renderer is not None:
+                self._image_renderer.reseed(int(self.np_random.integers(0, 2**32)))
         if self.lane_monitor is not None:
             self.lane_monitor.reset()
         self.target_speed_mps = min(snap.ego.speed_mps, sc.ego.max_speed_mps)
@@ -290,6 +298,17 @@ class HighwayEnv(gym.Env):
 
     # -- helpers -------------------------------------------------------------
 
+    def _sumo_config(self, seed: int, load_state: Path | None) -> SumoConfig:
+        sc = self.scenario
+        return SumoConfig(
+            net_file=sc.network_file, route_files=(self._route_file,), seed=seed,
+            step_length_s=sc.step_length_s,
+            lane_change_duration_s=sc.episode.lane_change_duration_s,
+            time_to_teleport_s=sc.episode.time_to_teleport_s, load_state=load_state)
+
+    def _observation_image(self, view: DecisionView) -> np.ndarray:
+        return gray(self._image_renderer.render(view.ego, view.snapshot.neighbours))
+
     def _in_lane_change(self) -> bool:
         return abs(self._ego.lateral_offset_m) > _OFF_CENTRE_M
 
@@ -317,9 +336,9 @@ class HighwayEnv(gym.Env):
         return self._ego
 
     @property
-    def vehicles_inserted(self) -> int:
-        """Vehicles SUMO inserted this episode, warm-up and ego included."""
-        return self._sim.departed_count
+    def snapshot(self) -> Snapshot | None:
+        """What the last decision saw (ego and neighbours); None before reset."""
+        return self._snap
 
     def frame(self) -> np.ndarray:
         """The current full-resolution RGB frame, whatever the render mode (cached)."""

@@ -72,19 +72,19 @@ class _Stack:
 class ImageObservation:
     key = "image"
 
-    def __init__(self, cfg: ObservationConfig, downsample: Callable[[np.ndarray], np.ndarray]):
+    def __init__(self, cfg: ObservationConfig, draw: Callable[[DecisionView], np.ndarray]):
         self.size = cfg.image_size_px
-        self._downsample = downsample
+        self._draw = draw  # the view → a (size, size) uint8 grayscale image
         self._stack = _Stack(cfg.stack, (self.size, self.size), np.uint8)
 
     def space(self) -> spaces.Space:
         return spaces.Box(0, 255, self._stack.frames.shape, np.uint8)
 
     def reset(self, view: DecisionView) -> np.ndarray:
-        return self._stack.fill(self._downsample(view.frame()))
+        return self._stack.fill(self._draw(view))
 
     def observe(self, view: DecisionView) -> np.ndarray:
-        return self._stack.push(self._downsample(view.frame()))
+        return self._stack.push(self._draw(view))
 
 
 class SensorObservation:
@@ -142,11 +142,11 @@ class EgoObservation:
         return np.clip(np.asarray(values, dtype=np.float32), -1.0, 1.0)
 
 
-def build_parts(cfg: ObservationConfig, downsample, sensor) -> list:
+def build_parts(cfg: ObservationConfig, draw_image, sensor) -> list:
     """The parts the scenario enables, in a fixed order (image, sensor, ego)."""
     parts: list = []
     if cfg.image:
-        parts.append(ImageObservation(cfg, downsample))
+        parts.append(ImageObservation(cfg, draw_image))
     if cfg.sensor:
         parts.append(SensorObservation(cfg, sensor))
     if cfg.ego:

@@ -21,6 +21,7 @@ metres to its right is at ``u = W/2 + s/mpp``, ``v = H/2 - f/mpp``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -436,6 +437,24 @@ class BirdsEyeRenderer:
         under = window[painted].astype(np.float32)
         paint = np.asarray(self.options.marking_rgb, np.float32)
         window[painted] = np.rint(under + (paint - under) * alpha).astype(np.uint8)
+
+
+def observation_renderer(network: RoadNetwork, full: RenderOptions,
+                         size_px: int) -> BirdsEyeRenderer:
+    """A renderer of the observation image itself: the full frame's view at ``size_px``.
+
+    The same ground extent as the ``full`` frame, drawn directly at the small
+    size (markings keep their look: their width scales with the frame), so an
+    observation costs a small warp instead of a full frame and a downsampling.
+    """
+    scale = full.size_px / size_px
+    return BirdsEyeRenderer(network, dataclasses.replace(
+        full, size_px=size_px, metres_per_pixel=full.metres_per_pixel * scale,
+        marking_width_px=full.marking_width_px / scale))
+
+
+def gray(frame_rgb: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(frame_rgb, cv2.COLOR_RGB2GRAY)
 
 
 def observation_image(frame_rgb: np.ndarray, size_px: int = 80) -> np.ndarray:

@@ -20,6 +20,11 @@ from lanesim import config
 from lanesim.config import option
 from lanesim.errors import LanesimError
 
+#: The fidelity reference's SUMO step (``episode.reference = true``).
+REFERENCE_STEP_S = 0.1
+#: How far beyond the sensor's range a traffic window's edges must lie at least.
+WINDOW_MARGIN_M = 100.0
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -61,6 +66,20 @@ def _default_vehicle_types() -> tuple[VehicleTypeConfig, ...]:
 
 
 @dataclass(frozen=True)
+class WindowConfig:
+    """The ego-centred traffic window; both sides 0 (the default) simulate the whole road."""
+
+    behind_m: float = option(0.0, doc="keep vehicles up to this far behind the ego (0: whole "
+                             "road)", min=0.0, max=5000.0)
+    ahead_m: float = option(0.0, doc="keep vehicles up to this far ahead of the ego (0: whole "
+                            "road)", min=0.0, max=5000.0)
+
+    @property
+    def enabled(self) -> bool:
+        return self.behind_m > 0 and self.ahead_m > 0
+
+
+@dataclass(frozen=True)
 class TrafficConfig:
     density_veh_h_lane: float = option(800.0, doc="background demand per lane of each "
                                        "source edge", min=0.0, max=3000.0)
@@ -70,6 +89,9 @@ class TrafficConfig:
                              min=0.0, max=3600.0)
     vehicle_types: tuple[VehicleTypeConfig, ...] = option(
         default_factory=_default_vehicle_types, doc="the background vehicle mix")
+    window: WindowConfig = option(
+        default_factory=WindowConfig, doc="simulate only the ego's surroundings, e.g. "
+        "{ behind_m = 300, ahead_m = 600 } (lanesim.window)")
 
 
 @dataclass(frozen=True)
@@ -94,9 +116,19 @@ class EgoConfig:
 class EpisodeConfig:
     duration_s: float = option(120.0, doc="time limit after the ego enters (truncation)",
                                min=1.0, max=36000.0)
-    step_length_s: float = option(0.1, doc="SUMO step", min=0.01, max=1.0)
+    step_length_s: float = option(0.1, doc="SUMO step; the decision interval must be a whole "
+                                  "number of steps", min=0.01, max=1.0)
     decision_interval_s: float = option(0.5, doc="each action holds this long", min=0.01,
                                         max=10.0)
+    reset: str = option("warmup", doc="'warm_state': start from a cached warmed-up SUMO "
+                        "state (lanesim.warmstate); 'warmup': simulate the warm-up each reset",
+                        choices=("warm_state", "warmup"))
+    warm_states: int = option(16, doc="warmed-up states per scenario; episode seed s starts "
+                              "from state s mod this, continued with SUMO seed s", min=1,
+                              max=4096)
+    reference: bool = option(False, doc="run the fidelity reference instead: 0.1 s steps, the "
+                             "whole road, a simulated warm-up (ignores step_length_s, reset "
+                             "and traffic.window)")
     lane_change_duration_s: float = option(2.0, doc="time a lane change takes (visible)",
                                            min=0.0, max=10.0)
     time_to_teleport_s: float = option(-1.0, doc="SUMO teleports stuck vehicles after "
@@ -144,8 +176,23 @@ class Scenario:
     reward: RewardConfig
 
     @property
+    def step_length_s(self) -> float:
+        """The SUMO step in force (the reference's 0.1 s when ``episode.reference``)."""
+        return REFERENCE_STEP_S if self.episode.reference else self.episode.step_length_s
+
+    @property
     def steps_per_decision(self) -> int:
-        return max(1, round(self.episode.decision_interval_s / self.episode.step_length_s))
+        return round(self.episode.decision_interval_s / self.step_length_s)
+
+    @property
+    def reset_mode(self) -> str:
+        return "warmup" if self.episode.reference else self.episode.reset
+
+    @property
+    def window(self) -> WindowConfig | None:
+        """The traffic window in force, or None for the whole road."""
+        window = self.traffic.window
+        return window if window.enabled and not self.episode.reference else None
 
     def replace(self, **sections) -> Scenario:
         """A copy with whole sections or section keys changed, re-validated."""
@@ -233,9 +280,23 @@ def from_table(table: dict, name: str, source: Path | None, base_dir: Path) -> S
         raise LanesimError(where, f"ego.start_lane = {ego.start_lane!r} is not allowed",
                            "give a lane index (0 = rightmost) or 'random'")
     episode: EpisodeConfig = sections["episode"]
-    if episode.decision_interval_s + 1e-9 < episode.step_length_s:
-        raise LanesimError(where, "episode.decision_interval_s is shorter than one step",
-                           "make it a multiple of episode.step_length_s")
+    step_s = REFERENCE_STEP_S if episode.reference else episode.step_length_s
+    steps = episode.decision_interval_s / step_s
+    if round(steps) < 1 or abs(steps - round(steps)) > 1e-6:
+        key = "the reference's step" if episode.reference else "episode.step_length_s"
+        raise LanesimError(where, f"episode.decision_interval_s = "
+                           f"{episode.decision_interval_s:g} is not a whole number of SUMO "
+                           f"steps of {step_s:g} s ({key})",
+                           f"make it a multiple of {step_s:g} s")
+    window: WindowConfig = traffic.window
+    if (window.behind_m > 0) != (window.ahead_m > 0):
+        raise LanesimError(where, "traffic.window needs both behind_m and ahead_m",
+                           "give both (e.g. { behind_m = 300, ahead_m = 600 }) or neither")
+    reach_m = sections["observation"].sensor_range_m + WINDOW_MARGIN_M
+    if window.enabled and min(window.behind_m, window.ahead_m) < reach_m:
+        raise LanesimError(where, f"traffic.window sides must be at least {reach_m:g} m",
+                           "vehicles enter at the window's edges: keep them out of sensor "
+                           f"range ({WINDOW_MARGIN_M:g} m beyond observation.sensor_range_m)")
     network_file = _network_file(sections["network"], where, base_dir)
     return Scenario(name=name, source=source, network_file=network_file, **sections)
 

@@ -76,10 +76,13 @@ class SumoConfig:
     time_to_teleport_s: float = -1.0
     collision_action: str = "warn"
     begin_s: float = 0.0
+    #: A saved state (``Simulation.save_state``) to start from instead of ``begin_s``.
+    load_state: Path | None = None
     extra_args: tuple[str, ...] = ()
 
     def args(self) -> list[str]:
-        return [
+        state = ["--load-state", str(self.load_state)] if self.load_state else []
+        return [*state,
             "--net-file", str(self.net_file),
             "--route-files", ",".join(str(p) for p in self.route_files),
             "--seed", str(int(self.seed)),
@@ -187,7 +190,6 @@ class Simulation:
         self._api = None  # libsumo module or a traci connection
         self._traci_label: str | None = None
         self._ego_id: str | None = None
-        self._context_range_m = 100.0
         self.config: SumoConfig | None = None
 
     # -- lifecycle -----------------------------------------------------------
@@ -199,8 +201,6 @@ class Simulation:
     def start(self, config: SumoConfig) -> None:
         """Start SUMO, or reload the running one with a new configuration."""
         self._ego_id = None
-        #: Vehicles SUMO has inserted since this start (the ego included).
-        self.departed_count = 0
         if self._api is not None:
             try:
                 self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
@@ -273,16 +273,24 @@ class Simulation:
         return float(self.api.simulation.getTime())
 
     def advance(self, steps: int) -> Snapshot:
-        """Run ``steps`` SUMO steps, collecting collisions, teleports and arrival."""
+        """Run ``steps`` SUMO steps, collecting collisions, teleports and arrival.
+
+        One SUMO call when there is no ego yet (the warm-up) or one step per
+        decision. With several steps per decision they are run one by one:
+        SUMO lists only the last step's collisions, and a brief one in between
+        must not be missed.
+        """
         api = self.api
         ego = self._ego_id
+        if ego is None:
+            step_s = self.config.step_length_s if self.config else 0.1
+            target = api.simulation.getTime() + steps * step_s
+            self._guard(lambda: api.simulationStep(target), "stepping SUMO")
+            return self.snapshot([], False, False)
         collisions: list[Collision] = []
         teleported = arrived = False
         for _ in range(steps):
             self._guard(api.simulationStep, "stepping SUMO")
-            self.departed_count += api.simulation.getDepartedNumber()
-            if ego is None:
-                continue
             for c in api.simulation.getCollisions():
                 if c.collider == ego or c.victim == ego:
                     other = c.victim if c.collider == ego else c.collider
@@ -293,6 +301,10 @@ class Simulation:
                 arrived = True
                 break
         return self.snapshot(collisions, teleported, arrived)
+
+    def save_state(self, path: Path) -> None:
+        """Save the whole simulation state (vehicles, flows, time) for ``load_state``."""
+        self._guard(lambda: self.api.simulation.saveState(str(path)), "saving SUMO's state")
 
     # -- ego -----------------------------------------------------------------
 
@@ -315,14 +327,12 @@ class Simulation:
         step_s = self.config.step_length_s if self.config else 0.1
         for _ in range(int(max_wait_s / step_s) + 1):
             self._guard(api.simulationStep, "stepping SUMO")
-            self.departed_count += api.simulation.getDepartedNumber()
             if ego_id in api.simulation.getDepartedIDList():
                 break
         else:
             raise SumoError("ego", f"SUMO could not insert the ego within {max_wait_s:g} s",
                             "lower the traffic density or move the ego's depart position")
         self._ego_id = ego_id
-        self._context_range_m = context_range_m
         api.vehicle.subscribe(ego_id, _EGO_VARS)
         api.vehicle.subscribeLeader(ego_id, context_range_m)
         api.vehicle.subscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE, context_range_m,

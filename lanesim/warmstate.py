@@ -1,0 +1,141 @@
+"""Warmed-up traffic, cached on disk: a reset loads it instead of simulating the warm-up.
+
+Simulating a scenario's warm-up (``traffic.warmup_s`` of background traffic
+before the ego enters) is most of a reset's cost. With ``[episode] reset =
+"warm_state"`` each scenario keeps a pool of ``episode.warm_states`` saved SUMO
+states (``simulation.saveState``), each the warm-up run with its own SUMO seed
+(the pool slot). An episode with seed ``s`` starts SUMO with ``--load-state``
+of slot ``s mod pool`` and ``--seed s``: the traffic it starts from is a real
+warm-up, and everything after it (arrivals, driver imperfection, the ego's
+lane) follows ``s``, so the same seed gives the same episode and another seed
+another one. (``simulation.loadState`` into a running simulation was not
+repeatable here; starting with ``--load-state`` is.)
+
+States are built on first use, or ahead of time by ``lanesim warm``, and kept
+under the user cache folder (``$LANESIM_CACHE``, else
+``$XDG_CACHE_HOME/lanesim``, else ``~/.cache/lanesim``). A state's folder is
+named by a key over everything that shapes it: SUMO's version, the network's
+and the generated route file's bytes, the step length and the warm-up time. A
+state is trusted only while its record (written after it, atomically) matches
+that key and the state file's sha256; a corrupt, truncated or stale file is
+rebuilt, never loaded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+from lanesim.atomic import atomic_path, write_text
+from lanesim.errors import LanesimError, SumoError
+from lanesim.scenario import Scenario
+from lanesim.sumo import Simulation, SumoConfig, sumo_version
+
+#: Bumped when the way states are made changes, so older caches are not reused.
+FORMAT = 1
+
+ConfigFor = Callable[[int, Path | None], SumoConfig]
+"""(SUMO seed, state to load or None) → the SUMO configuration of an episode."""
+
+
+def cache_root() -> Path:
+    """The user cache folder lanesim keeps warmed-up states in."""
+    if os.environ.get("LANESIM_CACHE"):
+        return Path(os.environ["LANESIM_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "lanesim"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+class WarmStates:
+    """The pool of warmed-up states of one scenario (and one generated route file)."""
+
+    def __init__(self, scenario: Scenario, route_file: Path, root: Path | None = None) -> None:
+        self.scenario = scenario
+        self.pool = scenario.episode.warm_states
+        self.recipe = {
+            "format": FORMAT, "sumo": sumo_version(),
+            "network_sha256": _sha256(scenario.network_file),
+            "routes_sha256": _sha256(route_file),
+            "step_length_s": scenario.step_length_s,
+            "warmup_s": scenario.traffic.warmup_s,
+            "lane_change_duration_s": scenario.episode.lane_change_duration_s,
+            "time_to_teleport_s": scenario.episode.time_to_teleport_s,
+        }
+        key = hashlib.sha256(json.dumps(self.recipe, sort_keys=True).encode()).hexdigest()[:16]
+        slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario.name).strip("_") or "scenario"
+        self.folder = (root or cache_root()) / "warm_states" / f"{slug}-{key}"
+        self._trusted: dict[int, tuple[int, int]] = {}  # slot → (mtime_ns, size) checked
+
+    def slot(self, seed: int) -> int:
+        return int(seed) % self.pool
+
+    def state_path(self, slot: int) -> Path:
+        return self.folder / f"slot{slot:04d}.xml"
+
+    def _record_path(self, slot: int) -> Path:
+        return self.folder / f"slot{slot:04d}.json"
+
+    def is_valid(self, slot: int) -> bool:
+        """Does slot hold a state made by this recipe, byte for byte as recorded?"""
+        state, record = self.state_path(slot), self._record_path(slot)
+        try:
+            stat = state.stat()
+            seen = (stat.st_mtime_ns, stat.st_size)
+            if self._trusted.get(slot) == seen:
+                return True
+            meta = json.loads(record.read_text(encoding="utf-8"))
+            ok = (isinstance(meta, dict) and meta.get("recipe") == self.recipe
+                  and meta.get("slot") == slot and meta.get("sha256") == _sha256(state))
+        except (OSError, ValueError):
+            return False
+        if ok:
+            self._trusted[slot] = seen
+        return ok
+
+    def build(self, sim: Simulation, slot: int, config_for: ConfigFor) -> Path:
+        """Simulate slot's warm-up (SUMO seed = slot) and save it; return the state file."""
+        self._trusted.pop(slot, None)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise LanesimError(str(self.folder), f"cannot create the warm-state cache: "
+                               f"{err.strerror or err}",
+                               "set LANESIM_CACHE to a folder you can write to") from None
+        sim.start(config_for(slot, None))
+        sim.advance(round(self.scenario.traffic.warmup_s / self.scenario.step_length_s))
+        state = self.state_path(slot)
+        with atomic_path(state) as tmp:
+            sim.save_state(tmp)
+        write_text(self._record_path(slot), json.dumps(
+            {"recipe": self.recipe, "slot": slot, "sha256": _sha256(state)}, indent=1))
+        return state
+
+    def start(self, sim: Simulation, seed: int, config_for: ConfigFor) -> None:
+        """Start ``sim`` for an episode with SUMO seed ``seed`` from its warmed-up state."""
+        slot = self.slot(seed)
+        state = self.state_path(slot)
+        if not self.is_valid(slot):
+            self.build(sim, slot, config_for)
+        try:
+            sim.start(config_for(seed, state))
+        except SumoError:
+            # A state that matched its record but that SUMO refuses (a SUMO bug or
+            # a file changed within the same second): make it again, once.
+            self.build(sim, slot, config_for)
+            sim.start(config_for(seed, state))
+
+    def warm(self, sim: Simulation, seeds: list[int], config_for: ConfigFor) -> list[Path]:
+        """Make sure the states for ``seeds`` exist; return their files."""
+        slots = sorted({self.slot(s) for s in seeds})
+        for slot in slots:
+            if not self.is_valid(slot):
+                self.build(sim, slot, config_for)
+        return [self.state_path(slot) for slot in slots]
