@@ -1,0 +1,101 @@
+"""The fidelity guard's statistics on hand-computed numbers (tools/fidelity.py)."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from lanesim.sumo import EgoState, Neighbours, Snapshot
+from tools.fidelity import TrafficProbe, lane_shares, paired, per_seed, vehicles_within
+
+T2 = 4.30265273  # t(0.975, 2)
+
+
+def test_paired_relative_difference_and_t_interval():
+    # differences 1, 2, 3: mean 2, sd 1, half-width t(0.975, 2)/√3; reference mean 20
+    p = paired([10, 20, 30], [11, 22, 33], relative=True)
+    half = T2 / math.sqrt(3)
+    assert (p.n, p.reference_mean, p.candidate_mean) == (3, 20, 22)
+    assert p.estimate == pytest.approx(0.1)
+    assert (p.ci_low, p.ci_high) == pytest.approx(((2 - half) / 20, (2 + half) / 20))
+    assert p.passes(0.1) and not p.passes(0.099)
+    assert not p.resolved(0.1)  # half-width 0.124 > 0.1
+    assert p.resolved(half / 20 + 1e-9)
+
+
+def test_paired_absolute_drops_seeds_missing_on_either_side():
+    p = paired([50.0, math.nan, 40.0, 30.0, 60.0], [48.0, 10.0, 41.0, math.nan, 57.0],
+               relative=False)
+    # pairs (50, 48), (40, 41), (60, 57): differences -2, 1, -3, mean -4/3, sd √(13/3)
+    half = T2 * math.sqrt(13 / 3) / math.sqrt(3)
+    assert (p.n, p.reference_mean, p.candidate_mean) == pytest.approx((3, 50, 146 / 3))
+    assert p.estimate == pytest.approx(-4 / 3)
+    assert (p.ci_low, p.ci_high) == pytest.approx((-4 / 3 - half, -4 / 3 + half))
+
+
+def test_paired_zero_reference():
+    same = paired([0, 0], [0, 0], relative=True)
+    assert same.estimate == 0 and same.passes(0.1) and same.resolved(0.1)
+    assert not paired([0, 0], [1, 0], relative=True).passes(0.1)
+    assert paired([], [], relative=True).n == 0
+
+
+def test_vehicles_within_uses_centre_distance():
+    centres = np.array([[100.0, 0.0], [0.0, -100.0], [60.0, 80.1], [-70.0, 0.0]])
+    assert vehicles_within((0.0, 0.0), centres).tolist() == [True, True, False, True]
+    assert vehicles_within((0.0, 0.0), np.zeros((0, 2))).tolist() == []
+
+
+def test_lane_shares_pool_counts():
+    assert lane_shares(Counter({0: 6, 1: 3, 2: 1}), range(3)) == {0: 0.6, 1: 0.3, 2: 0.1}
+    assert all(math.isnan(v) for v in lane_shares(Counter(), range(2)).values())
+
+
+def _snapshot(ego_y_m: float) -> Snapshot:
+    ego = EgoState(x_m=0.0, y_m=ego_y_m, angle_deg=0.0, speed_mps=30.0, length_m=4.0,
+                   width_m=1.8, lane_index=1, lane_id="e_1", road_id="e", lane_pos_m=0.0,
+                   lateral_offset_m=0.0, odometer_m=0.0, leader_id=None, leader_gap_m=-1.0)
+    # heading north, so a centre is 'length / 2' south of the front; the ego's centre is y - 2
+    fronts = np.array([[0.0, 50.0], [3.2, -96.0], [-3.2, 30.0], [0.0, 120.0]])
+    lengths = np.array([12.0, 12.0, 4.5, 12.0])
+    return Snapshot(time_s=0.0, ego=ego, neighbours=Neighbours(
+        ids=("a", "b", "c", "d"), front_xy_m=fronts, angle_deg=np.zeros(4),
+        speed_mps=np.zeros(4), length_m=lengths, width_m=np.full(4, 2.0),
+        lane_index=np.array([1, 2, 0, 1]), lane_pos_m=np.zeros(4), road_ids=("e",) * 4,
+        type_ids=("truck", "truck", "car", "truck")))
+
+
+class _FakeEnv:
+    def __init__(self) -> None:
+        self.snapshot = None
+
+    @property
+    def unwrapped(self):
+        return self
+
+
+def test_probe_counts_near_vehicles_and_pools_truck_lanes():
+    env = _FakeEnv()
+    probe = TrafficProbe(env, "sumo")
+    env.snapshot = _snapshot(2.0)  # ego centre (0, 0): a at 44 m, b at 102.05 m, c, d at 114 m
+    assert probe.act(None) == 1
+    env.snapshot = _snapshot(20.0)  # ego centre (0, 18): a, b (at 120 m: no), c, d (96 m)
+    probe.act(None)
+    row = probe.measures()
+    assert row["vehicles_within_100m"] == pytest.approx((2 + 3) / 2)
+    # trucks near: a (lane 1) twice, d (lane 1) once
+    assert row["truck_samples"] == 3 and row["truck_share_lane1"] == 1.0
+    assert row["truck_share_lane0"] == 0.0 and "truck_share_lane2" not in row
+
+
+def test_per_seed_orders_by_seed_and_fills_unseen_lanes():
+    rows = [{"agent": "sumo", "seed": 2, "reason": "timeout", "truck_samples": 4,
+             "truck_share_lane0": 0.25},
+            {"agent": "sumo", "seed": 1, "reason": "timeout", "truck_samples": 0},
+            {"agent": "sumo", "seed": 3, "reason": "error"}]
+    assert per_seed(rows, "sumo", "truck_share_lane0", [1, 2, 3])[1] == 0.25
+    lane2 = per_seed(rows, "sumo", "truck_share_lane2", [1, 2, 3])
+    assert math.isnan(lane2[0]) and lane2[1] == 0.0 and math.isnan(lane2[2])
