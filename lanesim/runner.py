@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 import lanesim
+from lanesim.atomic import atomic_open, atomic_path
 from lanesim.env import HighwayEnv
 
 #: The KPI columns, in the order they are written (DESIGN.md §5).
@@ -114,14 +115,10 @@ class EpisodeLog:
         kept = [r for r in rows if row_key(r) not in keys]
         if len(kept) == len(rows):
             return 0
-        tmp = self.path.with_name(f".{self.path.name}.part")
-        with tmp.open("w", newline="") as f:
+        with atomic_open(self.path, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
             writer.writeheader()
             writer.writerows(kept)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
         return len(rows) - len(kept)
 
     def append(self, rows: Iterable[dict[str, Any]]) -> None:
@@ -140,13 +137,12 @@ def write_video(frames: list[np.ndarray], path: Path, fps: float) -> Path:
     """Write RGB frames as an MP4 (H.264 via imageio-ffmpeg), or a GIF if asked."""
     import imageio.v2 as imageio
 
-    tmp = path.with_name(f".{path.name}.part{path.suffix}")
-    if path.suffix.lower() == ".gif":
-        imageio.mimsave(tmp, frames, duration=1.0 / fps, loop=0)
-    else:
-        with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7,
-                                macro_block_size=16, format="FFMPEG") as writer:
-            for frame in frames:
-                writer.append_data(frame)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        if path.suffix.lower() == ".gif":
+            imageio.mimsave(tmp, frames, duration=1.0 / fps, loop=0)
+        else:
+            with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7,
+                                    macro_block_size=16, format="FFMPEG") as writer:
+                for frame in frames:
+                    writer.append_data(frame)
     return path

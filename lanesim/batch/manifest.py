@@ -4,13 +4,12 @@ The manifest records the resolved spec (its identity decides whether a folder
 may be resumed), the versions of lanesim, SUMO, Python and the packages that
 shape the results, the git revision of the source tree if it is one, the
 backend, and the start and end of every run into the folder. It is written
-atomically (temporary file + rename), at the start of a run and again at its end.
+atomically (:mod:`lanesim.atomic`), at the start of a run and again at its end.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import platform
 import subprocess
 import sys
@@ -20,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import lanesim
+from lanesim.atomic import atomic_open
 from lanesim.errors import LanesimError
 
 MANIFEST = "manifest.json"
@@ -77,14 +77,9 @@ def read(folder: Path) -> dict[str, Any] | None:
 
 
 def write(folder: Path, manifest: dict[str, Any]) -> None:
-    path = folder / MANIFEST
-    tmp = path.with_name(f".{path.name}.part")
-    with tmp.open("w", encoding="utf-8") as f:
+    with atomic_open(folder / MANIFEST) as f:
         json.dump(manifest, f, indent=2, sort_keys=False, allow_nan=False, default=str)
         f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def difference(stored: Any, wanted: Any, path: str = "") -> str | None:

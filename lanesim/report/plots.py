@@ -10,13 +10,14 @@ overtakes and lane changes as box plots with the episodes as dots.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from lanesim.atomic import atomic_open
 
 BAR_KPIS = [("avg_speed_kmh", "mean speed (km/h)"), ("overtakes", "overtakes"),
             ("overtaken_by", "overtaken by"), ("lane_changes", "lane changes"),
@@ -29,9 +30,8 @@ _COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#
 
 def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
-    tmp = path.with_name(f".{path.stem}.part.png")
-    fig.savefig(tmp, format="png", dpi=110)
-    os.replace(tmp, path)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
     return path
 
 

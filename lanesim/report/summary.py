@@ -11,12 +11,12 @@ a leader), ``<kpi>_mean``, ``<kpi>_std`` (sample standard deviation, n − 1) an
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
+from lanesim.atomic import atomic_open
 from lanesim.report.stats import t_critical
 
 SUMMARY_KPIS = [
@@ -73,10 +73,6 @@ def summary_columns() -> list[str]:
 
 
 def write_summary(summary: pd.DataFrame, path: Path) -> Path:
-    tmp = path.with_name(f".{path.name}.part")
-    with tmp.open("w", newline="") as f:
+    with atomic_open(path, "w", newline="") as f:
         summary.to_csv(f, index=False)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
     return path
