@@ -2,15 +2,17 @@
 
 Scenarios, batch specs and training configs are frozen dataclasses whose fields
 carry their rules (range, choices, one-line doc) in ``metadata``. :func:`build`
-turns a TOML table into such a dataclass and rejects unknown keys, wrong types
-and out-of-range values with a :class:`~lanesim.errors.LanesimError` naming the
-file, the key and what is allowed — a typo is never silently ignored.
+turns a TOML table into such a dataclass and rejects unknown keys, wrong types,
+non-finite numbers (TOML's ``nan`` and ``inf``) and out-of-range values with a
+:class:`~lanesim.errors.LanesimError` naming the file, the key and what is
+allowed — a typo is never silently ignored.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import tomllib
 import types
 import typing
@@ -86,6 +88,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise _bad(where, value, "number")
+        if not math.isfinite(value):  # nan passes every range check: nan < min is false
+            raise _bad(where, value, "finite number")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):

@@ -24,8 +24,13 @@ class LanesimError(Exception):
         return (type(self), (self.where, self.what, self.hint))
 
     def line(self) -> str:
-        hint = f" ({self.hint})" if self.hint else ""
-        return f"{self.where}: {self.what}{hint}"
+        hint = f" ({one_line(self.hint)})" if self.hint else ""
+        return f"{one_line(self.where)}: {one_line(self.what)}{hint}"
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: a message quoted from SUMO or ffmpeg may hold several."""
+    return " ".join(str(text).split())
 
 
 class SumoError(LanesimError):

@@ -93,7 +93,14 @@ def make_agent(spec: str, observation_space=None):
     """A policy for ``spec``; learned agents check it against ``observation_space``."""
     name, arg = parse_spec(spec)
     if name == USER_PREFIX:
-        agent = _user_factory(spec, arg)(observation_space)
+        try:
+            agent = _user_factory(spec, arg)(observation_space)
+        except LanesimError:
+            raise
+        except Exception as err:  # any callable may be named (python:json:loads)
+            raise LanesimError(f"agent '{spec}'", f"the factory failed: {type(err).__name__}: "
+                               f"{err}", "name a callable that takes the observation space "
+                               "and returns a policy") from None
         if not (callable(getattr(agent, "act", None)) and callable(getattr(agent, "reset", None))):
             raise LanesimError(f"agent '{spec}'", "the factory's policy lacks act() or reset()",
                                "return an object with act(obs, info) -> int and reset(seed)")

@@ -29,6 +29,7 @@ from importlib import resources
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from lanesim import atomic
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork, check_xml
 from lanesim.sumo import binaries
@@ -46,6 +47,11 @@ SOURCE_KINDS = {
     "tll": "--tllogic-files",
     "typ": "--type-files",
 }
+#: Upper limits of ``net new highway``: far beyond any study road, well short of
+#: a netconvert run that fills the disk or memory.
+MAX_HIGHWAY_LENGTH_M = 100_000.0
+MAX_CURVES = 50
+MAX_CURVE_RADIUS_M = 100_000.0
 #: Generated edges are at most this long, so a scenario can name where to start.
 MAX_EDGE_LENGTH_M = 1000.0
 #: Arcs are sampled at least this finely (degrees of turn, metres of arc), which
@@ -262,6 +268,9 @@ class HighwaySpec:
         if not math.isfinite(self.length_m) or self.length_m < 200:
             raise bad("--length-m", f"must be at least 200, got {self.length_m:g}",
                       "give the road's length in metres")
+        if self.length_m > MAX_HIGHWAY_LENGTH_M:
+            raise bad("--length-m", f"must be at most {MAX_HIGHWAY_LENGTH_M:.0f}, got "
+                      f"{self.length_m:g}", "split a longer study road into several")
         if not math.isfinite(self.speed_mps) or not 1 <= self.speed_mps <= 70:
             raise bad("--speed-mps", f"must be from 1 to 70, got {self.speed_mps:g}",
                       "the limit is in metres per second: 36.1 m/s = 130 km/h")
@@ -269,15 +278,19 @@ class HighwaySpec:
             raise bad("--lane-width-m", f"must be from 2.5 to 5.0, got {self.lane_width_m:g}",
                       "motorway lanes are 3.2 to 3.75 m wide")
         road_width_m = self.lanes * self.lane_width_m
+        if len(self.curve_radii_m) > MAX_CURVES:
+            raise bad("--curve-radius-m", f"{len(self.curve_radii_m)} curves",
+                      f"give at most {MAX_CURVES}")
         for radius_m in self.curve_radii_m:
-            if not math.isfinite(radius_m) or radius_m <= 0:
-                raise bad("--curve-radius-m", f"must be greater than 0, got {radius_m:g}",
+            if not math.isfinite(radius_m) or not 0 < radius_m <= MAX_CURVE_RADIUS_M:
+                raise bad("--curve-radius-m", f"must be greater than 0 and at most "
+                          f"{MAX_CURVE_RADIUS_M:.0f}, got {radius_m:g}",
                           "give each curve's radius in metres")
             if radius_m < max(30.0, 2 * road_width_m):
                 raise bad("--curve-radius-m",
                           f"{radius_m:g} m is too tight for a {road_width_m:g} m wide road",
                           f"use at least {max(30.0, 2 * road_width_m):g} m")
-        if not 0 < self.curve_turn_deg <= 90:
+        if not math.isfinite(self.curve_turn_deg) or not 0 < self.curve_turn_deg <= 90:
             raise bad("--curve-turn-deg", f"must be in (0, 90], got {self.curve_turn_deg:g}",
                       "each curve turns by this many degrees")
 
@@ -405,15 +418,7 @@ def _write_record(folder: Path, net_path: Path, sources: dict[str, Path], built_
         "netconvert_options": list(NETCONVERT_OPTIONS),
         "built_with": built_with,
     }
-    _atomic_write(folder / BUILD_RECORD, json.dumps(record, indent=2) + "\n")
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as out:
-        out.write(text)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; a record is as public as its network
-    os.replace(tmp, path)
+    atomic.write_text(folder / BUILD_RECORD, json.dumps(record, indent=2) + "\n")
 
 
 def _unstamp(path: Path) -> str:

@@ -4,21 +4,43 @@ Each worker is a fresh interpreter (``spawn``: no libsumo state is inherited)
 running :class:`~lanesim.batch.worker.EpisodeWorker` in a loop, one task at a
 time over its own pipe. Because the driver knows which task each worker holds,
 a worker that dies (SUMO segfault, out of memory, ``os._exit``) fails exactly
-that task and is replaced. A worker whose driver is killed sees its pipe close
-and exits after its current episode.
+that task and is replaced, and one whose task runs past its time limit is killed
+and replaced the same way. A worker whose driver is killed sees its pipe close
+and exits after its current episode; on Linux the kernel also kills it when the
+driver dies (``PR_SET_PDEATHSIG``), so a stuck episode cannot outlive the batch.
 """
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
+import signal
+import sys
+import time
 from multiprocessing.connection import Connection, wait
 
 from lanesim.batch.spec import Task
-from lanesim.batch.worker import EpisodeWorker, TaskResult
+from lanesim.batch.worker import EpisodeWorker, TaskResult, timed_out
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when the driver dies (elsewhere: a no-op)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass  # no prctl: the closed pipe still ends the worker after its episode
+    if os.getppid() == 1:  # the driver died before the request was in place
+        os._exit(1)
 
 
 def _worker_main(conn: Connection) -> None:
+    _die_with_parent()
     worker = EpisodeWorker()
     try:
         while True:
@@ -40,6 +62,7 @@ class _Slot:
         self.process.start()
         child.close()
         self.task: Task | None = None
+        self.deadline = math.inf
 
 
 class LocalBackend:
@@ -66,6 +89,7 @@ class LocalBackend:
     def submit(self, task: Task) -> None:
         slot = next(s for s in self._slots if s.task is None)
         slot.task = task
+        slot.deadline = time.monotonic() + task.timeout_s
         try:
             slot.conn.send(task)
         except OSError:
@@ -74,9 +98,23 @@ class LocalBackend:
     def wait(self) -> list[tuple[Task, TaskResult]]:
         """Block until at least one task ends; return the ended ones."""
         busy = [s for s in self._slots if s.task is not None]
-        ready = set(wait([s.conn for s in busy] + [s.process.sentinel for s in busy]))
+        first_deadline = min(s.deadline for s in busy)
+        timeout = None if math.isinf(first_deadline) else max(0.0, first_deadline
+                                                               - time.monotonic())
+        ready = set(wait([s.conn for s in busy] + [s.process.sentinel for s in busy],
+                         timeout))
         done = []
+        now = time.monotonic()
         for slot in busy:
+            if slot.conn not in ready and slot.process.sentinel not in ready \
+                    and now >= slot.deadline:
+                # Stuck (a policy that never returns, SUMO in a loop): only a kill ends it.
+                slot.process.kill()
+                slot.process.join(5)
+                done.append((slot.task, timed_out(slot.task)))
+                self._replace(slot)
+                slot.task = None
+                continue
             result = None
             if slot.conn in ready:
                 try:

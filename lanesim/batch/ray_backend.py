@@ -6,17 +6,20 @@ machine belongs to (``ray start --head`` / ``ray start --address ...``) and
 ``ray://host:10001`` connects through Ray Client. Each
 actor holds an :class:`~lanesim.batch.worker.EpisodeWorker` (one SUMO per actor
 process) and runs one task at a time, so results are the same rows as the local
-backend's. An actor that dies fails its task and is replaced. Nodes need
+backend's. An actor that dies fails its task and is replaced; one whose task
+runs past its time limit is killed and replaced the same way. Nodes need
 lanesim installed (the same version), and a user's scenario files or policy
 modules must be reachable there (shared folder or a Ray ``runtime_env``).
 """
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 
 from lanesim.batch.spec import Task
-from lanesim.batch.worker import EpisodeWorker, TaskResult
+from lanesim.batch.worker import EpisodeWorker, TaskResult, timed_out
 from lanesim.errors import LanesimError
 
 
@@ -35,7 +38,7 @@ class RayBackend:
         self.workers = workers or 0
         self._started_ray = False
         self._actors: list = []
-        self._in_flight: dict = {}  # object ref → (actor index, task)
+        self._in_flight: dict = {}  # object ref → (actor index, task, deadline)
         self._idle: list[int] = []
 
     def __enter__(self) -> RayBackend:
@@ -76,14 +79,29 @@ class RayBackend:
 
     def submit(self, task: Task) -> None:
         index = self._idle.pop()
-        self._in_flight[self._actors[index].run.remote(task)] = (index, task)
+        # An actor runs one task at a time, so its task starts about when it is sent.
+        self._in_flight[self._actors[index].run.remote(task)] = (
+            index, task, time.monotonic() + task.timeout_s)
 
     def wait(self) -> list[tuple[Task, TaskResult]]:
         ray = self._ray
-        ready, _ = ray.wait(list(self._in_flight), num_returns=1)
+        first_deadline = min(deadline for _, _, deadline in self._in_flight.values())
+        timeout = None if math.isinf(first_deadline) else max(0.0, first_deadline
+                                                               - time.monotonic())
+        ready, _ = ray.wait(list(self._in_flight), num_returns=1, timeout=timeout)
         done = []
+        if not ready:
+            now = time.monotonic()
+            for ref, (index, task, deadline) in list(self._in_flight.items()):
+                if now >= deadline:  # stuck: only killing its actor ends it
+                    del self._in_flight[ref]
+                    ray.kill(self._actors[index], no_restart=True)
+                    self._actors[index] = self._actor_class.remote()
+                    self._idle.append(index)
+                    done.append((task, timed_out(task)))
+            return done
         for ref in ready:
-            index, task = self._in_flight.pop(ref)
+            index, task, _ = self._in_flight.pop(ref)
             try:
                 result = ray.get(ref)
             except ray.exceptions.RayActorError as err:

@@ -17,16 +17,17 @@ import fcntl
 import os
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
 
+from lanesim.atomic import check_output_folder, make_output_folder
 from lanesim.batch import manifest
 from lanesim.batch.spec import BatchSpec, Task
 from lanesim.errors import LanesimError
-from lanesim.report import Report, build_report
+from lanesim.report import EPISODES, PLOTS, SUMMARY, Report, build_report
 from lanesim.runner import EpisodeLog, error_row
 
 #: An episode is tried this often before it is recorded as an error.
@@ -106,36 +107,59 @@ def make_backend(name: str, workers: int | None = None, address: str | None = No
     raise LanesimError("--backend", f"unknown backend '{name}'", f"use {' or '.join(BACKENDS)}")
 
 
-def check_folder(spec: BatchSpec, force: bool) -> dict | None:
-    """The folder's manifest, if it may be resumed with ``spec``; else a LanesimError."""
+def check_folder(spec: BatchSpec, force: bool, purpose: str = "batch") -> dict | None:
+    """The folder's manifest, if it may be resumed with ``spec``; else a LanesimError.
+
+    With ``purpose="demo"``, a folder whose manifest says an older demo made it is
+    cleared (its own files only) and started over; any other folder is refused
+    like ``lanesim batch`` refuses it. Call it holding the folder's lock.
+    """
     out = spec.out
     if out.exists() and not out.is_dir():
         raise LanesimError(out, "exists and is not a folder", "choose another --out")
     stored = manifest.read(out) if out.exists() else None
     if stored is None:
-        if (out / "episodes.csv").exists() and not force:
+        if (out / EPISODES).exists() and not force:
             raise LanesimError(out, "holds an episodes.csv but no manifest.json",
                                "use another --out, or --force to add this batch's rows to it")
         return None
     found = manifest.difference(stored.get("spec"), spec.identity())
     if found and not force:
+        if purpose == "demo" and stored.get("purpose") == "demo":
+            _clear_demo(out)
+            return None
         raise LanesimError(out / manifest.MANIFEST, f"the folder holds another batch ({found})",
                            "use another --out, or --force to run this spec into it")
     return stored
 
 
+def _clear_demo(folder: Path) -> None:
+    """Remove the files an older demo wrote into its folder, nothing else."""
+    for name in (EPISODES, SUMMARY, manifest.MANIFEST, ERRORS_LOG, *PLOTS):
+        (folder / name).unlink(missing_ok=True)
+
+
 def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = None,
               address: str | None = None, force: bool = False, progress: bool = True,
-              say: Callable[[str], None] = print) -> BatchResult:
-    """Run (or resume) ``spec``; rows go to ``spec.out/episodes.csv`` as they finish."""
-    preflight(spec)
+              say: Callable[[str], None] = print, purpose: str = "batch") -> BatchResult:
+    """Run (or resume) ``spec``; rows go to ``spec.out/episodes.csv`` as they finish.
+
+    ``purpose`` is recorded in the manifest; ``"demo"`` lets ``lanesim demo``
+    start its own folder over when the bundled demo spec changed.
+    """
     out = spec.out
+    check_output_folder(out)
+    preflight(spec)
+    make_backend(backend, workers, address)  # a bad option fails before the folder is made
     with contextlib.ExitStack() as held:
-        if out.is_dir():  # one batch at a time per folder, or rows would be duplicated
-            held.enter_context(FolderLock(out))
-        stored = check_folder(spec, force)
+        # The folder first, then the lock in it, in every process: two batches started
+        # at the same moment cannot both see "no folder yet" and both run.
+        held.enter_context(_new_folder(out))
+        held.enter_context(FolderLock(out))
+        _close_dead_run(out)
+        stored = check_folder(spec, force, purpose)
         started = time.perf_counter()
-        log = EpisodeLog(out / "episodes.csv")
+        log = EpisodeLog(out / EPISODES)
         if log.repair():
             say(f"dropped a half-written last line of {log.path}")
         tasks = spec.tasks()
@@ -145,18 +169,15 @@ def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = Non
         todo = [t for t in tasks if t.key not in finished]
         if backend == "local" and todo:  # no more processes than episodes to run
             workers = min(workers or os.cpu_count() or 1, len(todo))
-        runner = make_backend(backend, workers, address)  # checks the options; starts nothing
+        runner = make_backend(backend, workers, address)
         if not todo:  # no workers to start: a finished batch reruns in a blink
             runner = _NoBackend(runner.name)
-        with runner:  # started before the folder is made: a bad --address writes nothing
-            if not out.is_dir():
-                out.mkdir(parents=True)
-                held.enter_context(FolderLock(out))
+        with runner:  # started before anything is written: a bad --address writes nothing
             if retry:
                 log.drop(retry)  # failed before: they get another chance, no duplicate row
             result = BatchResult(out=out, total=len(tasks), skipped=len(finished), ran=0,
                                  backend=runner.name, workers=runner.workers)
-            record = _new_manifest(spec, stored, runner, result)
+            record = _new_manifest(spec, stored, runner, result, purpose)
             manifest.write(out, record)
             plan = (f"{len(todo)} to run on {runner.name} with {runner.workers} worker"
                     f"{'s' if runner.workers != 1 else ''}") if todo else "0 to run"
@@ -177,6 +198,38 @@ def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = Non
                 manifest.write(out, record)
         result.report = build_report(out)
     return result
+
+
+@contextlib.contextmanager
+def _new_folder(out: Path) -> Iterator[None]:
+    """Make ``out`` if needed; if this run made it and fails before writing a manifest,
+    take it away again (it holds only our lock file), so a refused start leaves nothing."""
+    made = not out.exists()
+    make_output_folder(out)
+    try:
+        yield
+    except BaseException:
+        if made and not (out / manifest.MANIFEST).exists():
+            (out / FolderLock.NAME).unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                out.rmdir()  # only if empty: someone else's files stay
+        raise
+
+
+def _close_dead_run(out: Path) -> dict | None:
+    """The stored manifest, its last run marked 'interrupted' if it still says 'running'.
+
+    Called holding the folder's lock, so a run that says 'running' is one whose
+    process died without closing it (SIGKILL, power cut).
+    """
+    stored = manifest.read(out)
+    if stored and stored.get("status") == "running":
+        if stored.get("runs"):
+            stored["runs"][-1].setdefault("finished", None)
+            stored["runs"][-1]["status"] = "interrupted"
+        stored["status"] = "interrupted"
+        manifest.write(out, stored)
+    return stored
 
 
 class FolderLock:
@@ -245,6 +298,8 @@ def _drive(runner, todo: list[Task], log: EpisodeLog, result: BatchResult,
                     bar.update()
                     continue
                 attempts[task.key] += 1
+                if not outcome.retry:
+                    attempts[task.key] = MAX_ATTEMPTS
                 _log_error(log.path.parent, task, attempts[task.key], outcome)
                 if attempts[task.key] < MAX_ATTEMPTS:
                     pending.appendleft(task)
@@ -266,13 +321,15 @@ def _log_error(folder: Path, task: Task, attempt: int, outcome) -> None:
                 f"{outcome.error}\n{outcome.detail}\n")
 
 
-def _new_manifest(spec: BatchSpec, stored: dict | None, runner, result: BatchResult) -> dict:
+def _new_manifest(spec: BatchSpec, stored: dict | None, runner, result: BatchResult,
+                  purpose: str) -> dict:
     run = {"started": manifest.now(), "finished": None, "status": "running",
            "backend": runner.name, "workers": runner.workers,
            "address": getattr(runner, "address", None), "command": manifest.command_line(),
            "skipped": result.skipped}
     record = {
         "lanesim_batch_manifest": 1,
+        "purpose": purpose,
         "spec": spec.identity(),
         "spec_file": str(spec.source.resolve()) if spec.source else None,
         "out": str(spec.out),

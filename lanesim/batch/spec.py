@@ -28,6 +28,7 @@ manifest must match to be resumed.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,8 @@ from lanesim.runner import MAX_EPISODES_PER_SEED
 
 #: Seeds above this would overflow SUMO's 32-bit seed once episodes are folded in.
 MAX_SEED = 2_000_000
+#: Seeds one batch may list, however they are written (a list, a range, --seeds A-B).
+MAX_SEEDS = 100_000
 
 
 @dataclass(frozen=True)
@@ -51,7 +54,7 @@ class ScenarioEntry:
 @dataclass(frozen=True, kw_only=True)
 class SeedRange:
     start: int = option(0, doc="first seed", min=0, max=MAX_SEED)
-    count: int = option(doc="how many consecutive seeds", min=1, max=100_000)
+    count: int = option(doc="how many consecutive seeds", min=1, max=MAX_SEEDS)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,6 +65,9 @@ class SpecFile:
     seeds: tuple[int, ...] = option(doc="a list of seeds, or { start = 0, count = N }")
     episodes: int = option(1, doc="episodes per seed", min=1, max=MAX_EPISODES_PER_SEED)
     out: str = option("", doc="output folder (default: runs/<spec name>)")
+    episode_timeout_s: float = option(
+        0.0, doc="an episode running longer is killed with its worker and recorded as an "
+        "error (0: max(120 s, 20 × the episode's simulated time))", min=0.0)
 
 
 @dataclass(frozen=True)
@@ -86,6 +92,8 @@ class Task:
     ego_driver: str
     seed: int
     episode: int
+    #: Wall-clock seconds the episode may take in its worker (set-up included).
+    timeout_s: float = math.inf
 
     @property
     def key(self) -> tuple[str, str, int, int]:
@@ -107,6 +115,13 @@ class BatchSpec:
     seeds: tuple[int, ...]
     episodes: int
     out: Path
+    #: From the spec or --episode-timeout; None: :func:`default_timeout_s` per scenario.
+    episode_timeout_s: float | None = None
+    #: sha256 of each ``dqn:PATH`` agent's checkpoint: a changed file is another agent.
+    agent_files: dict | None = None
+
+    def timeout_s(self, scenario: ResolvedScenario) -> float:
+        return self.episode_timeout_s or default_timeout_s(scenario.config)
 
     def env_overrides(self, scenario: ResolvedScenario, agent: str) -> dict:
         """The scenario's overrides with the agent's on top (they must hold for it)."""
@@ -118,18 +133,48 @@ class BatchSpec:
     def tasks(self) -> list[Task]:
         """Every episode, grouped by scenario and agent so workers reuse their env."""
         return [Task(sc.label, sc.ref, self.env_overrides(sc, agent), agent,
-                     self.ego_drivers[agent], seed, ep)
+                     self.ego_drivers[agent], seed, ep, self.timeout_s(sc))
                 for sc in self.scenarios for agent in self.agents
                 for seed in self.seeds for ep in range(self.episodes)]
 
     def identity(self) -> dict[str, Any]:
         """What decides the rows; JSON-normalised so it compares with a stored manifest."""
-        return json.loads(json.dumps({
+        identity = {
             "scenarios": [{"label": s.label, "name": s.name, "overrides": s.overrides,
                            "config": s.config} for s in self.scenarios],
             "agents": list(self.agents), "seeds": list(self.seeds), "episodes": self.episodes,
             "agent_overrides": {a: o for a, o in self.agent_overrides.items() if o},
-        }))
+        }
+        if self.agent_files:  # only then: folders of batches without one still resume
+            identity["agent_files"] = self.agent_files
+        return json.loads(json.dumps(identity))
+
+
+def default_timeout_s(config: dict) -> float:
+    """Generous: max(120 s, 20 × the simulated warm-up and episode), as the issue asks;
+    a normal episode runs far faster than real time, a stuck one never ends."""
+    simulated_s = config["episode"]["duration_s"] + config["traffic"]["warmup_s"]
+    return max(120.0, 20.0 * simulated_s)
+
+
+def checkpoint_hashes(agents: tuple[str, ...]) -> dict[str, str]:
+    """sha256 of the checkpoint file of each ``dqn:PATH`` agent."""
+    from lanesim.registry import parse_spec
+    from lanesim.roads import sha256_file
+
+    hashes = {}
+    for agent in agents:
+        name, arg = parse_spec(agent)
+        if name != "dqn" or not arg:
+            continue
+        path = Path(arg)
+        if path.is_dir():
+            from agents.dqn import CHECKPOINT_NAME
+
+            path = path / CHECKPOINT_NAME
+        if path.is_file():
+            hashes[agent] = sha256_file(path)
+    return hashes
 
 
 def parse_table(table: dict, where: str) -> tuple[SpecFile, dict, list[dict]]:
@@ -164,6 +209,8 @@ def parse_table(table: dict, where: str) -> tuple[SpecFile, dict, list[dict]]:
     for key in ("scenarios", "agents", "seeds"):
         if not getattr(spec, key):
             raise LanesimError(where, f"{key} is empty", f"list at least one in '{key}'")
+    if len(spec.seeds) > MAX_SEEDS:
+        raise LanesimError(where, f"{len(spec.seeds)} seeds", f"a batch runs at most {MAX_SEEDS}")
     for i, seed in enumerate(spec.seeds):
         if not 0 <= seed <= MAX_SEED:
             raise LanesimError(where, f"seeds[{i}] = {seed} is out of range",
@@ -195,7 +242,8 @@ def _first_repeat(values) -> Any:
 
 def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str] | None = None,
             agents: list[str] | None = None, seeds: list[int] | None = None,
-            episodes: int | None = None, out: Path | None = None) -> BatchSpec:
+            episodes: int | None = None, out: Path | None = None,
+            episode_timeout_s: float | None = None) -> BatchSpec:
     """Load a spec (file, or ``table`` for one built in code), apply CLI overrides, check all.
 
     Every scenario is loaded with its overrides and every agent spec parsed here,
@@ -219,6 +267,8 @@ def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str
         table["seeds"] = list(seeds)
     if episodes is not None:
         table["episodes"] = episodes
+    if episode_timeout_s is not None:
+        table["episode_timeout_s"] = episode_timeout_s
     spec, global_overrides, entry_overrides = parse_table(table, where)
     # Scenario paths in a spec file are relative to it; those given on the command line,
     # to the working folder.
@@ -267,7 +317,9 @@ def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str
         out = Path(spec.out) if spec.out else Path("runs") / stem
     return BatchSpec(source=path, scenarios=tuple(resolved), agents=spec.agents,
                      ego_drivers=drivers, agent_overrides=needs, seeds=spec.seeds,
-                     episodes=spec.episodes, out=out)
+                     episodes=spec.episodes, out=out,
+                     episode_timeout_s=spec.episode_timeout_s or None,
+                     agent_files=checkpoint_hashes(spec.agents))
 
 
 def _scenario_ref(name: str, base_dir: Path) -> str:

@@ -27,7 +27,15 @@ class TaskResult:
     detail: str = ""
     #: Seconds the worker spent on the task, env set-up included.
     worker_s: float = 0.0
+    #: False for a failure a second try would repeat (an episode past its time limit).
+    retry: bool = True
     meta: dict[str, Any] = field(default_factory=dict)
+
+
+def timed_out(task: Task) -> TaskResult:
+    """The result of a task whose worker was killed at its time limit (both backends)."""
+    return TaskResult(ok=False, error=f"timed out after {task.timeout_s:g} s (the episode "
+                      f"was killed with its worker)", retry=False, worker_s=task.timeout_s)
 
 
 class EpisodeWorker:
@@ -77,6 +85,12 @@ class EpisodeWorker:
                 env.close()
             except Exception:  # closing after a failure must not raise a second error
                 pass
+
+    def pid(self) -> int:
+        """For tests and tools that look for a worker's process (Ray actors)."""
+        import os
+
+        return os.getpid()
 
     def ping(self) -> bool:
         """For backends that check a worker is up (Ray actors)."""

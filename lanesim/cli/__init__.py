@@ -11,7 +11,11 @@ traceback is shown only with ``--debug``.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import signal
 import sys
+import threading
 import traceback
 from collections.abc import Sequence
 
@@ -57,16 +61,48 @@ def get_options(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     options = get_options(argv)
+    with _sigterm_as_interrupt():
+        try:
+            status = int(options.func(options) or 0)
+            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+            return status
+        except LanesimError as err:
+            if options.debug:
+                traceback.print_exc()
+            sys.stderr.write(f"lanesim: error: {err.line()}\n")
+            return EXIT_USAGE
+        except KeyboardInterrupt:
+            sys.stderr.write("lanesim: interrupted\n")
+            return 130
+        except BrokenPipeError:
+            # `lanesim batch ... | head -1`: the reader left; so do we, without a traceback.
+            # Python flushes stdout once more at exit, so point it at nothing first.
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+            return 1
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (``kill``, a scheduler, systemd) ends a command the way Ctrl-C does.
+
+    The default SIGTERM ends Python without unwinding, so no ``finally`` would run:
+    worker processes would be orphaned, a manifest left saying 'running' and
+    scratch folders left behind.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        return int(options.func(options) or 0)
-    except LanesimError as err:
-        if options.debug:
-            traceback.print_exc()
-        sys.stderr.write(f"lanesim: error: {err.line()}\n")
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        sys.stderr.write("lanesim: interrupted\n")
-        return 130
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

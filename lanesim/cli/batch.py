@@ -13,11 +13,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from lanesim.cli.common import format_table, positive_int
+from lanesim.cli.common import finite_float, format_table, positive_int
 
 
 def seed_list(text: str) -> list[int]:
-    """'0,1,2', '0-9' (inclusive) or a mix like '0-4,10'."""
+    """'0,1,2', '0-9' (inclusive) or a mix like '0-4,10', within the spec's caps."""
+    from lanesim.batch.spec import MAX_SEED, MAX_SEEDS
+
     seeds: list[int] = []
     for part in text.split(","):
         first, dash, last = part.strip().partition("-")
@@ -29,6 +31,11 @@ def seed_list(text: str) -> list[int]:
                 f"{text!r} is not a seed list (write 0,1,2 or 0-9)") from None
         if lo < 0 or hi < lo:
             raise argparse.ArgumentTypeError(f"{part!r} is not a range of seeds >= 0")
+        # Checked before the list is built: '0-1999999999' must not fill the memory first.
+        if hi > MAX_SEED:
+            raise argparse.ArgumentTypeError(f"{part!r}: seeds go up to {MAX_SEED}")
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            raise argparse.ArgumentTypeError(f"{text!r} lists more than {MAX_SEEDS} seeds")
         seeds.extend(range(lo, hi + 1))
     return seeds
 
@@ -51,6 +58,9 @@ def add_parser(sub) -> None:
     p.add_argument("--agents", nargs="+", metavar="AGENT", help="override the spec's agents")
     p.add_argument("--seeds", type=seed_list, help="override the spec's seeds: 0,1,2 or 0-9")
     p.add_argument("--episodes", type=positive_int, help="override episodes per seed")
+    p.add_argument("--episode-timeout", type=finite_float, metavar="S",
+                   help="kill an episode running longer than S seconds and record it as an "
+                   "error (default: the spec's, else max(120, 20 × simulated seconds))")
     p.set_defaults(func=main)
 
 
@@ -58,7 +68,8 @@ def main(options: argparse.Namespace) -> int:
     from lanesim.batch import resolve, run_batch
 
     spec = resolve(options.spec, scenarios=options.scenarios, agents=options.agents,
-                   seeds=options.seeds, episodes=options.episodes, out=options.out)
+                   seeds=options.seeds, episodes=options.episodes, out=options.out,
+                   episode_timeout_s=options.episode_timeout)
     result = run_batch(spec, backend=options.backend, workers=options.workers,
                        address=options.address, force=options.force,
                        progress=not options.quiet)

@@ -5,7 +5,7 @@ Checks every bundled road network, then runs the bundled batch spec
 ``keep_lane``, ``random``, ``dqn`` × five seeds, one-minute episodes) into
 ``runs/demo``, prints the summary table and says where the report (CSV files,
 PNG plots, manifest) is. Run again, it resumes; if the bundled spec changed
-since, the demo folder starts over.
+since, a folder the demo made starts over (any other folder is refused).
 """
 
 from __future__ import annotations
@@ -31,9 +31,7 @@ def add_parser(sub) -> None:
 
 def main(options: argparse.Namespace) -> int:
     from lanesim.batch import resolve, run_batch
-    from lanesim.batch.run import check_folder
     from lanesim.cli.batch import finish, print_summary
-    from lanesim.errors import LanesimError
     from lanesim.roads import bundled_names, bundled_net_path, check
 
     print("bundled road networks:")
@@ -43,21 +41,8 @@ def main(options: argparse.Namespace) -> int:
         print(f"  {name:16s} ok  {summary['edges']:2d} edges, longest route "
               f"{route['length_m'] / 1000:.1f} km, up to {route['max_lanes']} lanes")
     spec = resolve(demo_spec_path(), out=options.out)
-    try:
-        check_folder(spec, force=False)
-    except LanesimError as err:
-        # The demo's own folder from an older demo spec: start it over rather than refuse.
-        print(f"{spec.out}: {err.what}: an older demo, so it starts over")
-        _clear(spec.out)
-    result = run_batch(spec, workers=options.workers, progress=not options.quiet)
+    # A folder an older demo made starts over; anything else is refused as by `batch`.
+    result = run_batch(spec, workers=options.workers, progress=not options.quiet,
+                       purpose="demo")
     print_summary(result.report.summary)
     return finish(result)
-
-
-def _clear(folder: Path) -> None:
-    from lanesim.batch.manifest import MANIFEST
-    from lanesim.batch.run import ERRORS_LOG
-    from lanesim.report import EPISODES, PLOTS, SUMMARY
-
-    for name in (EPISODES, SUMMARY, MANIFEST, ERRORS_LOG, *PLOTS):
-        (folder / name).unlink(missing_ok=True)

@@ -19,15 +19,25 @@ FILE, and their end points in ``FILE`` with the suffix ``.csv``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import os
+import re
+import sys
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from lanesim.cli.common import format_table, non_negative_int, output_folder, positive_int
+from lanesim.atomic import atomic_open, atomic_path, check_output_folder, make_output_folder
+from lanesim.cli.common import (
+    finite_float,
+    format_table,
+    non_negative_int,
+    positive_int,
+)
 from lanesim.errors import LanesimError
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
@@ -50,7 +60,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=non_negative_int, default=0, help="episode and augment seed")
     p.add_argument("--augment", default="none",
                    help="scenario frames: none, worn, noise, light, shadows, occluded or all")
-    p.add_argument("--tolerance-m", type=float, default=0.5,
+    p.add_argument("--tolerance-m", type=finite_float, default=0.5,
                    help="a detected point within this of the truth is correct (scenario)")
     p.add_argument("--overlay-every", type=positive_int, default=1,
                    help="write every K-th frame's overlay (scenario)")
@@ -154,13 +164,14 @@ def _main_scenario(options: argparse.Namespace) -> int:
         raise LanesimError("--tolerance-m", f"{options.tolerance_m} is not positive",
                            "give a distance in metres, e.g. 0.5")
     frames = options.frames or 100
-    out = output_folder(options.out or Path("runs/detect"))
+    out = check_output_folder(options.out or Path("runs/detect"))
     overlays = out / "overlays"
-    overlays.mkdir(exist_ok=True)
     rows, scores = [], []
     iterator = scenario_frames(options.source, frames, options.agent, options.seed,
                                options.augment, options.tolerance_m)
     for item in tqdm(iterator, total=frames, desc="frames", disable=options.quiet, unit="fr"):
+        if item.index == 0:  # the env and the agent are up: only now is there output
+            make_output_folder(overlays)
         monitor = item.monitor
         scores.append(monitor.score)
         rows.append({"frame": item.index, "episode": item.episode,
@@ -188,13 +199,10 @@ def _draw_overlay(monitor, frame: np.ndarray) -> np.ndarray:
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    """Write rows atomically (a temporary file renamed into place)."""
-    tmp = path.with_name(f".{path.name}.part")
-    with tmp.open("w", newline="") as f:
+    with atomic_open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["frame"])
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(tmp, path)
 
 
 # -- ordinary images and videos -----------------------------------------------
@@ -213,6 +221,7 @@ def _main_camera(options: argparse.Namespace, kind: str) -> int:
         raise LanesimError("--out", "would overwrite the input", "choose another file name")
     if not out.parent.exists():
         raise LanesimError("--out", f"no folder {out.parent}", "create it first")
+    check_output_folder(out.parent)
     if kind == "image":
         return _detect_image(source, out, roi)
     return _detect_video(source, out, roi, options.frames, options.quiet)
@@ -250,16 +259,18 @@ def _detect_image(source: Path, out: Path, roi) -> int:
 def _write_image(path: Path, picture_rgb: np.ndarray) -> None:
     import cv2
 
-    tmp = path.with_name(f".{path.stem}.part{path.suffix}")
     try:
-        ok = cv2.imwrite(str(tmp), picture_rgb[:, :, ::-1])
-    except cv2.error:
-        ok = False
-    if not ok:
-        tmp.unlink(missing_ok=True)
-        raise LanesimError("--out", f"cannot write an image to {path}",
-                           "use a .png or .jpg file name")
-    os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            try:
+                ok = cv2.imwrite(str(tmp), picture_rgb[:, :, ::-1])
+            except cv2.error:
+                ok = False
+            if not ok:
+                raise LanesimError("--out", f"cannot write an image to {path}",
+                                   "use a .png or .jpg file name")
+    except OSError as err:
+        raise LanesimError("--out", f"cannot write {path}: {err.strerror}",
+                           "choose a folder you can write to") from None
 
 
 def _detect_video(source: Path, out: Path, roi, max_frames: int | None, quiet: bool) -> int:
@@ -268,12 +279,18 @@ def _detect_video(source: Path, out: Path, roi, max_frames: int | None, quiet: b
 
     from lanesim.lanes.camera import detect_camera_lanes, draw_camera_lanes
 
-    capture = cv2.VideoCapture(str(source))
-    ok, first = capture.read() if capture.isOpened() else (False, None)
+    with _native_stderr() as said:
+        capture = cv2.VideoCapture(str(source))
+        ok, first = capture.read() if capture.isOpened() else (False, None)
     if not ok:
         capture.release()
-        raise LanesimError(source, "not a video OpenCV can read",
+        # ffmpeg's own reason ("moov atom not found") goes into our one line.
+        reason = "; ".join(dict.fromkeys(_FFMPEG_PREFIX.sub("", line) for line in said))
+        raise LanesimError(source, "not a video OpenCV can read"
+                           + (f": ffmpeg says {reason}" if reason else ""),
                            "give an MP4/AVI video, an image, or a scenario")
+    for line in said:  # a readable video's warnings are still the user's to see
+        sys.stderr.write(line + "\n")
     fps = capture.get(cv2.CAP_PROP_FPS) or 25.0
     total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
     if max_frames:
@@ -281,44 +298,64 @@ def _detect_video(source: Path, out: Path, roi, max_frames: int | None, quiet: b
     height, width = first.shape[:2]
     _check_roi(roi, first.shape)
     fourcc = cv2.VideoWriter_fourcc(*("MJPG" if out.suffix.lower() == ".avi" else "mp4v"))
-    tmp = out.with_name(f".{out.stem}.part{out.suffix}")
-    writer = cv2.VideoWriter(str(tmp), fourcc, fps, (width, height))
-    if not writer.isOpened():
-        capture.release()
-        raise LanesimError("--out", f"cannot write a video to {out}",
-                           "use a .mp4 or .avi file name")
-    rows, frame, index = [], first, 0
-    held = {"left": None, "right": None}
-    bar = tqdm(total=total, desc="video frames", disable=quiet, unit="fr")
-    try:
-        while frame is not None and (max_frames is None or index < max_frames):
-            rgb = frame[:, :, ::-1]
-            lanes = detect_camera_lanes(rgb, roi)
-            # A side missing in one frame keeps the last line seen (marked in the CSV).
-            sides = {}
-            for side in ("left", "right"):
-                line = getattr(lanes, side)
-                sides[side] = (line, False) if line is not None else (held[side], True)
-                if line is not None:
-                    held[side] = line
-            shown = replace(lanes, left=sides["left"][0], right=sides["right"][0])
-            writer.write(draw_camera_lanes(rgb, shown)[:, :, ::-1].copy())
-            rows += [_line_row(index, side, line, kept) for side, (line, kept) in sides.items()]
-            index += 1
-            bar.update()
-            ok, frame = capture.read()
-            frame = frame if ok else None
-    finally:
-        bar.close()
-        capture.release()
-        writer.release()
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:
+        writer = cv2.VideoWriter(str(tmp), fourcc, fps, (width, height))
+        if not writer.isOpened():
+            capture.release()
+            raise LanesimError("--out", f"cannot write a video to {out}",
+                               "use a .mp4 or .avi file name")
+        rows, frame, index = [], first, 0
+        held = {"left": None, "right": None}
+        bar = tqdm(total=total, desc="video frames", disable=quiet, unit="fr")
+        try:
+            while frame is not None and (max_frames is None or index < max_frames):
+                rgb = frame[:, :, ::-1]
+                lanes = detect_camera_lanes(rgb, roi)
+                # A side missing in one frame keeps the last line seen (marked in the CSV).
+                sides = {}
+                for side in ("left", "right"):
+                    line = getattr(lanes, side)
+                    sides[side] = (line, False) if line is not None else (held[side], True)
+                    if line is not None:
+                        held[side] = line
+                shown = replace(lanes, left=sides["left"][0], right=sides["right"][0])
+                writer.write(draw_camera_lanes(rgb, shown)[:, :, ::-1].copy())
+                rows += [_line_row(index, side, line, kept) for side, (line, kept) in sides.items()]
+                index += 1
+                bar.update()
+                ok, frame = capture.read()
+                frame = frame if ok else None
+        finally:
+            bar.close()
+            capture.release()
+            writer.release()
     lines_csv = out.with_suffix(".csv")
     _write_csv(lines_csv, rows)
     found = sum(1 for r in rows if r["found"] == 1)
     print(f"{index} frames, {found} of {2 * index} lines found in their own frame\n"
           f"overlay: {out}\nlines: {lines_csv}")
     return 0
+
+
+_FFMPEG_PREFIX = re.compile(r"^\[[^\]]*@ 0x[0-9a-f]+\]\s*")
+
+
+@contextlib.contextmanager
+def _native_stderr() -> Iterator[list[str]]:
+    """Collect what C libraries (ffmpeg inside OpenCV) write to fd 2 in the block."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    said: list[str] = []
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            said += [line.strip() for line in sink.read().decode(errors="replace").splitlines()
+                     if line.strip()]
 
 
 def _line_row(index: int, side: str, line, held: bool = False) -> dict:

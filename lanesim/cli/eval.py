@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
     p.add_argument("--video", action="store_true")
     p.add_argument("--video-fps", type=positive_int, default=8)
     p.add_argument("--safety", choices=("sumo", "none"))
-    p.set_defaults(func=main, backend="libsumo", gui=False)
+    p.set_defaults(func=main, backend=None, gui=False)
 
 
 def main(options: argparse.Namespace) -> int:

@@ -16,11 +16,12 @@ import argparse
 import os
 import shlex
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
 from lanesim import roads
+from lanesim.atomic import check_output_folder
+from lanesim.cli.common import display_problem, finite_float
 from lanesim.errors import LanesimError
 from lanesim.network import Edge, RoadNetwork
 from lanesim.sumo import binaries
@@ -37,16 +38,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                          description="Write plain XML for a road and build it into DIR.")
     new.add_argument("kind", choices=["highway"], help="what to build")
     new.add_argument("--lanes", type=int, default=3, help="lanes, 1..8 (default 3)")
-    new.add_argument("--length-m", type=float, default=4000.0,
-                     help="length in metres, at least 200 (default 4000)")
-    new.add_argument("--curve-radius-m", type=float, action="append", default=[],
+    new.add_argument("--length-m", type=finite_float, default=4000.0,
+                     help=f"length in metres, 200 to {roads.MAX_HIGHWAY_LENGTH_M:.0f} "
+                     "(default 4000)")
+    new.add_argument("--curve-radius-m", type=finite_float, action="append", default=[],
                      metavar="R", help="add a curve of this radius (repeat for more; they "
                      "turn left, right, left, ...)")
-    new.add_argument("--curve-turn-deg", type=float, default=40.0,
+    new.add_argument("--curve-turn-deg", type=finite_float, default=40.0,
                      help="how far each curve turns (default 40)")
-    new.add_argument("--speed-mps", type=float, default=36.1,
+    new.add_argument("--speed-mps", type=finite_float, default=36.1,
                      help="speed limit in m/s (default 36.1 = 130 km/h)")
-    new.add_argument("--lane-width-m", type=float, default=3.5,
+    new.add_argument("--lane-width-m", type=finite_float, default=3.5,
                      help="lane width in metres (default 3.5)")
     new.add_argument("--name", help="file name prefix (default: the --out folder's name)")
     new.add_argument("--out", type=Path, required=True,
@@ -98,6 +100,7 @@ def _new(options: argparse.Namespace) -> int:
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise LanesimError(out, "already exists and is not an empty folder",
                            "choose a new --out folder")
+    check_output_folder(out)
     name = roads.check_name(options.name or out.resolve().name, f"{where} --name")
     spec = roads.HighwaySpec(
         lanes=options.lanes, length_m=options.length_m,
@@ -170,8 +173,9 @@ def _info(options: argparse.Namespace) -> int:
 def _edit(options: argparse.Namespace) -> int:
     net_path = roads.resolve_net(options.net).resolve()
     command = shlex.join(binaries.netedit_command(net_path))
-    if not display_available():
-        print("no display here (DISPLAY and WAYLAND_DISPLAY are unset); where one is, run:")
+    problem = display_problem()
+    if problem:
+        print(f"{problem}; where one is, run:")
         print(command)
         return 0
     before = roads.sha256_file(net_path)
@@ -181,13 +185,6 @@ def _edit(options: argparse.Namespace) -> int:
         print(f"{net_path.name} changed; keep the changes in its plain XML with "
               f"'lanesim net export-plain {shlex.quote(str(net_path))}'")
     return 0 if status == 0 else 1
-
-
-def display_available() -> bool:
-    """Whether a GUI can open: an X11 or Wayland display, or a desktop OS."""
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 # --------------------------------------------------------------------------- printing

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from lanesim.cli.common import format_table, non_negative_int, output_folder, positive_int
+from lanesim.cli.common import display_problem, format_table, non_negative_int, positive_int
 from lanesim.errors import LanesimError
 
 TABLE_COLUMNS = ["agent", "seed", "episode", "avg_speed_kmh", "distance_m", "overtakes",
@@ -30,40 +30,49 @@ def add_parser(sub) -> None:
     p.add_argument("--video-fps", type=positive_int, default=8,
                    help="frames per second of the video (one frame per decision)")
     p.add_argument("--safety", choices=("sumo", "none"), help="override ego.safety")
-    p.add_argument("--backend", choices=("libsumo", "traci"), default="libsumo")
-    p.add_argument("--gui", action="store_true", help="watch in sumo-gui (TraCI backend)")
+    p.add_argument("--backend", choices=("libsumo", "traci"),
+                   help="SUMO connection (default: libsumo; traci with --gui)")
+    p.add_argument("--gui", action="store_true",
+                   help="watch in sumo-gui (needs a display; uses the TraCI backend)")
     p.set_defaults(func=main)
 
 
 def main(options: argparse.Namespace) -> int:
+    from lanesim.atomic import check_output_folder, make_output_folder
     from lanesim.env import HighwayEnv
-    from lanesim.registry import ego_driver_for, make_agent
+    from lanesim.registry import agent_overrides, ego_driver_for, make_agent
     from lanesim.runner import EpisodeLog, run_episode, write_video
 
-    if options.gui and options.backend != "traci":
-        raise LanesimError("--gui", "sumo-gui needs the TraCI backend", "add --backend traci")
+    backend = options.backend or ("traci" if options.gui else "libsumo")
+    if options.gui:
+        if backend != "traci":
+            raise LanesimError("--gui", "sumo-gui runs over TraCI, not libsumo",
+                               "drop --backend libsumo")
+        problem = display_problem()
+        if problem:
+            raise LanesimError("--gui", problem, "run without --gui, or write a --video")
     if options.episodes > 1000:
         raise LanesimError("--episodes", "at most 1000 episodes per seed", "use more seeds")
-    from lanesim.registry import agent_overrides
-
+    check_output_folder(options.out)
     overrides = agent_overrides(options.agent)
     if options.safety:
         overrides.setdefault("ego", {})["safety"] = options.safety
-    env = HighwayEnv(options.scenario, backend=options.backend, gui=options.gui,
+    env = HighwayEnv(options.scenario, backend=backend, gui=options.gui,
                      ego_driver=ego_driver_for(options.agent), overrides=overrides)
     try:
         policy = make_agent(options.agent, env.observation_space)
-        out = output_folder(options.out)
-        log = EpisodeLog(out / "episodes.csv")
+        log = EpisodeLog(options.out / "episodes.csv")
         rows = []
         for episode in tqdm(range(options.episodes), desc=f"{options.agent} episodes",
                             disable=options.quiet, unit="ep"):
             frames = [] if options.video and episode == 0 else None
             row = run_episode(env, policy, options.seed, episode, frames)
+            # Made once an episode has finished: a scenario that cannot start leaves no folder.
+            make_output_folder(options.out)
             log.append([row])
             rows.append(row)
             if frames:
-                path = write_video(frames, out / "episode0.mp4", options.video_fps)
+                path = write_video(frames, options.out / "episode0.mp4", options.video_fps)
                 print(f"video: {path} ({len(frames)} frames, one per "
                       f"{env.scenario.episode.decision_interval_s:g} s decision, "
                       f"{options.video_fps} fps)")

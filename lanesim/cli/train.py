@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lanesim.atomic import check_output_folder
 from lanesim.cli.common import non_negative_int, positive_int
 from lanesim.errors import LanesimError
 
@@ -45,6 +46,24 @@ def add_parser(sub) -> None:
     p.set_defaults(func=main)
 
 
+def _check_fit(cfg, init_from: str | None) -> None:
+    """Scenario, observation and --init-from checkpoint, checked before a file is written.
+
+    Training writes ``config.json`` and ``training.csv`` as it starts; a scenario
+    or checkpoint mistake found only then would leave them behind half a run.
+    """
+    from agents.dqn import check_signature, load_checkpoint, scenario_overrides
+    from lanesim.env import HighwayEnv
+
+    env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))  # SUMO does not start
+    try:
+        if init_from:
+            check_signature(load_checkpoint(init_from), env.observation_space,
+                            f"--init-from {init_from}")
+    finally:
+        env.close()
+
+
 def main(options: argparse.Namespace) -> int:
     try:
         from agents.dqn import DQNConfig, seed_preset, train
@@ -73,6 +92,9 @@ def main(options: argparse.Namespace) -> int:
     if options.resume is None and (out / "checkpoint.pt").exists():
         raise LanesimError(out, "already holds a training run",
                            f"continue it with --resume {out}, or choose another --out")
+    check_output_folder(out, "--resume" if options.resume else "--out")
+    if options.resume is None:
+        _check_fit(cfg, options.init_from)
     if options.backend == "ray":
         from agents.distributed import DistributedConfig, train_distributed
 

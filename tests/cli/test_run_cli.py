@@ -48,7 +48,7 @@ def one_line_error(capsys) -> str:
     (["run", "highway3/light", "--agent", "wizard"], "unknown agent"),
     (["run", "nowhere/nothing"], "no such scenario"),
     (["run", "highway3/light", "--episodes", "0"], "must be at least 1"),
-    (["run", "highway3/light", "--gui"], "sumo-gui needs the TraCI backend"),
+    (["run", "highway3/light", "--gui", "--backend", "libsumo"], "sumo-gui runs over TraCI"),
     (["run", "highway3/light", "--agent", "sumo:extra"], "takes no argument"),
 ])
 def test_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, args, message):
