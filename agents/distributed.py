@@ -31,11 +31,11 @@ import numpy as np
 from agents.dqn import (
     Collector,
     DQNConfig,
-    QNetwork,
     ReplayMemory,
     TrainingLog,
     finish,
     linear_epsilon,
+    make_network,
     make_vector_env,
     resolve_config,
     space_signature,
@@ -114,8 +114,7 @@ class SimulationActor:
         self.cfg = DQNConfig(**cfg)
         self.envs = make_vector_env(self.cfg, 1)
         signature = space_signature(self.envs.single_observation_space)
-        self.net = QNetwork(signature, int(self.envs.single_action_space.n), self.cfg.arch,
-                            self.cfg.dueling)
+        self.net = make_network(self.cfg, signature, int(self.envs.single_action_space.n))
         self.net.eval()
         self.recorder = EventRecorder()
         self.collector = Collector(self.envs, self.recorder, np.random.default_rng(seed))
@@ -155,7 +154,7 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
     ray = _ray()
     if dist.actors < 1:
         raise LanesimError("--actors", f"{dist.actors} actors", "use at least 1")
-    cfg = resolve_config(cfg, out, resume)
+    cfg = resolve_config(cfg, out, resume, init_from)
     started_ray = not ray.is_initialized()
     if started_ray:
         # address="local" always starts a private Ray, even if a cluster runs here.
@@ -169,7 +168,7 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
     try:
         run = start_run(cfg, out, space, n_actions, resume, init_from, log)
         memory = ReplayMemory(cfg.buffer_size, run.signature, dist.actors)
-        tlog = TrainingLog(out, resume=resume)
+        tlog = TrainingLog(out, resume=resume, resume_step=run.step if resume else None)
         cfg_dict = cfg.__dict__.copy()
         restarts = [0] * dist.actors
         generation = [0] * dist.actors

@@ -7,7 +7,8 @@ Read top to bottom, in the manner of CleanRL's ``dqn.py``:
 2. Networks — ``seed``: Nature-DQN convolutions on the image stack, an LSTM(512)
    over the stacked sensor frames, concatenated into a dense 512 and the Q head
    (optionally dueling); ``compact``: a small CPU-friendly version of the same
-   shape. Either works with image-only, sensor-only or both inputs (the ego
+   shape, in numbered revisions (``net_version``) so older checkpoints keep
+   their network. Either works with image-only, sensor-only or both inputs (the ego
    vector is always appended when the env provides it).
 3. :class:`ReplayMemory` — stores each frame once (uint8: images as they are,
    sensor rays quantised to 1/255 of the range) per env stream and rebuilds the
@@ -43,11 +44,23 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+# Checkpoints live in their own module; load_policy and policy_overrides are
+# re-exported because the agent registry names them as agents.dqn:load_policy.
+from agents.checkpoint import (  # noqa: F401
+    BUNDLED_CHECKPOINT,
+    CHECKPOINT_NAME,
+    check_signature,
+    checkpoint_config,
+    load_checkpoint,
+    load_policy,
+    policy_overrides,
+    save_checkpoint,
+    space_signature,
+)
 from lanesim.errors import LanesimError
 
-CHECKPOINT_NAME = "checkpoint.pt"
-BUNDLED_CHECKPOINT = Path(__file__).parent / "checkpoints" / "dqn_highway3_dense.pt"
 OBS_KINDS = ("image", "sensor", "both")
+COMPACT_VERSIONS = (1, 2)
 CPU = torch.device("cpu")
 
 
@@ -104,13 +117,19 @@ class DQNConfig:
     """ego safety mode while training ('sumo' or 'none')"""
     freeze_conv: bool = False
     """keep the image convolutions fixed (transfer learning)"""
-    torch_threads: int = 1
-    """torch intra-op threads (the envs need the other cores)"""
+    net_version: int = 2
+    """compact network revision: 1 the original (16c8s4-32c4s2 convs, 256 wide), 2 leaner
+    (8c4s4-16c3s2 convs, 128 wide; 2-3x cheaper updates); checkpoints without it are 1"""
+    torch_threads: int = 0
+    """learner's torch threads; 0: the cores the env processes leave free (at least 1)"""
 
     def validate(self) -> DQNConfig:
         checks = [
             (self.obs in OBS_KINDS, "obs", f"one of {', '.join(OBS_KINDS)}"),
             (self.arch in ("seed", "compact"), "arch", "'seed' or 'compact'"),
+            (self.net_version in COMPACT_VERSIONS, "net_version",
+             f"one of {', '.join(map(str, COMPACT_VERSIONS))}"),
+            (self.torch_threads >= 0, "torch_threads", "at least 0 (0: automatic)"),
             (self.safety in ("sumo", "none"), "safety", "'sumo' or 'none'"),
             (self.total_steps >= 1, "total_steps", "at least 1"),
             (self.num_envs >= 1, "num_envs", "at least 1"),
@@ -151,22 +170,23 @@ def scenario_overrides(cfg: DQNConfig) -> dict:
             "ego": {"safety": cfg.safety}}
 
 
-def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
-    """What a checkpoint must match: each observation key's shape and dtype."""
-    return {k: [list(s.shape), str(s.dtype)] for k, s in space.spaces.items()}
-
-
 # -- 2. networks -----------------------------------------------------------------
 
 
 class QNetwork(nn.Module):
-    """Image branch + sensor branch + ego vector → dense → Q values (or dueling)."""
+    """Image branch + sensor branch + ego vector → dense → Q values (or dueling).
+
+    Images enter as uint8 (or as floats already scaled to [0, 1] by
+    :func:`to_tensors`) and run through the convolutions in channels-last layout,
+    which roughly halves their backward pass on CPU.
+    """
 
     def __init__(self, signature: dict[str, list], n_actions: int, arch: str = "compact",
-                 dueling: bool = False) -> None:
+                 dueling: bool = False, net_version: int = 2) -> None:
         super().__init__()
         self.keys = sorted(signature)
         self.arch, self.dueling = arch, dueling
+        lean = arch == "compact" and net_version >= 2
         width = 0
         self.conv: nn.Module | None = None
         if "image" in signature:
@@ -175,12 +195,17 @@ class QNetwork(nn.Module):
                 self.conv = nn.Sequential(
                     nn.Conv2d(stack, 32, 8, 4), nn.ReLU(), nn.Conv2d(32, 64, 4, 2), nn.ReLU(),
                     nn.Conv2d(64, 64, 3, 1), nn.ReLU(), nn.Flatten())
+            elif lean:  # non-overlapping 4×4 patches first: a fifth of revision 1's work
+                self.conv = nn.Sequential(
+                    nn.Conv2d(stack, 8, 4, 4), nn.ReLU(), nn.Conv2d(8, 16, 3, 2), nn.ReLU(),
+                    nn.Flatten())
             else:
                 self.conv = nn.Sequential(
                     nn.Conv2d(stack, 16, 8, 4), nn.ReLU(), nn.Conv2d(16, 32, 4, 2), nn.ReLU(),
                     nn.Flatten())
             with torch.no_grad():
                 width += self.conv(torch.zeros(1, stack, h, w)).shape[1]
+            self.conv.to(memory_format=torch.channels_last)
         self.sensor_rnn: nn.LSTM | None = None
         self.sensor_mlp: nn.Module | None = None
         if "sensor" in signature:
@@ -189,12 +214,13 @@ class QNetwork(nn.Module):
                 self.sensor_rnn = nn.LSTM(rays, 512, batch_first=True)
                 width += 512
             else:
-                self.sensor_mlp = nn.Sequential(nn.Flatten(), nn.Linear(stack * rays, 256),
-                                                nn.ReLU())
-                width += 256
+                sensor_width = 128 if lean else 256
+                self.sensor_mlp = nn.Sequential(nn.Flatten(), nn.Linear(stack * rays,
+                                                                        sensor_width), nn.ReLU())
+                width += sensor_width
         if "ego" in signature:
             width += signature["ego"][0][0]
-        hidden = 512 if arch == "seed" else 256
+        hidden = 512 if arch == "seed" else 128 if lean else 256
         self.body = nn.Sequential(nn.Linear(width, hidden), nn.ReLU())
         if dueling:
             self.value = nn.Linear(hidden, 1)
@@ -205,7 +231,10 @@ class QNetwork(nn.Module):
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         features = []
         if self.conv is not None:
-            features.append(self.conv(obs["image"].float() / 255.0))
+            image = obs["image"]
+            if image.dtype == torch.uint8:
+                image = image.float().mul_(1 / 255)
+            features.append(self.conv(image.contiguous(memory_format=torch.channels_last)))
         if self.sensor_rnn is not None:
             _, (h, _) = self.sensor_rnn(obs["sensor"].float())
             features.append(h[-1])
@@ -341,7 +370,12 @@ class ReplayMemory:
 
 
 def to_tensors(obs: dict[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
-    return {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
+    """Tensors for the network; uint8 images become [0, 1] floats once here, not in
+    every forward pass that reads them (the online and the target net both do)."""
+    tensors = {k: torch.as_tensor(v, device=device) for k, v in obs.items()}
+    if "image" in tensors and tensors["image"].dtype == torch.uint8:
+        tensors["image"] = tensors["image"].float().mul_(1 / 255)
+    return tensors
 
 
 def greedy_actions(net: nn.Module, obs: dict[str, np.ndarray], mask: np.ndarray | None,
@@ -369,6 +403,10 @@ def double_dqn_targets(online: nn.Module, target: nn.Module, batch: dict[str, An
         return reward + gamma * (1.0 - done) * next_q
 
 
+def make_network(cfg: DQNConfig, signature: dict[str, list], n_actions: int) -> QNetwork:
+    return QNetwork(signature, n_actions, cfg.arch, cfg.dueling, cfg.net_version)
+
+
 class Learner:
     """Online and target networks, optimiser, and one Double-DQN update."""
 
@@ -376,11 +414,12 @@ class Learner:
                  device: str = "cpu") -> None:
         self.cfg = cfg
         self.device = torch.device(device)
-        self.online = QNetwork(signature, n_actions, cfg.arch, cfg.dueling).to(self.device)
-        self.target = QNetwork(signature, n_actions, cfg.arch, cfg.dueling).to(self.device)
+        self.online = make_network(cfg, signature, n_actions).to(self.device)
+        self.target = make_network(cfg, signature, n_actions).to(self.device)
         self.target.load_state_dict(self.online.state_dict())
+        # The fused Adam kernel does the whole step in one pass (measured 3 ms → 1 ms).
         self.optimizer = torch.optim.Adam(self._trainable(), lr=cfg.learning_rate,
-                                          eps=cfg.adam_eps)
+                                          eps=cfg.adam_eps, fused=True)
         self.updates = 0
 
     def _trainable(self):
@@ -397,7 +436,8 @@ class Learner:
         loss = F.smooth_l1_loss(q.gather(1, action).squeeze(1), y)  # Huber
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.max_grad_norm,
+                                 foreach=True)
         self.optimizer.step()
         self.updates += 1
         return float(loss.item())
@@ -409,108 +449,22 @@ class Learner:
         return greedy_actions(self.online, obs, mask, self.device)
 
 
-# -- checkpoints -------------------------------------------------------------------
-
-
-def save_checkpoint(path: Path, learner: Learner, cfg: DQNConfig, signature: dict,
-                    step: int, episode: int, epsilon: float, rng: np.random.Generator,
-                    n_actions: int) -> Path:
-    """Write atomically: a temp file in the same folder, then rename."""
-    state = {
-        "format": "lanesim-dqn-1", "config": dataclasses.asdict(cfg),
-        "observation_signature": signature, "n_actions": n_actions,
-        "online": learner.online.state_dict(), "target": learner.target.state_dict(),
-        "optimizer": learner.optimizer.state_dict(), "updates": learner.updates,
-        "step": step, "episode": episode, "epsilon": epsilon,
-        "rng": {"numpy": rng.bit_generator.state, "python": random.getstate(),
-                "torch": torch.get_rng_state()},
-    }
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-    return path
-
-
-def load_checkpoint(path: str | Path) -> dict:
-    path = Path(path)
-    if path.is_dir():
-        path = path / CHECKPOINT_NAME
-    if not path.is_file():
-        raise LanesimError(path, "no such checkpoint", "give a checkpoint.pt or its folder")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:
-        raise LanesimError(path, f"not a lanesim checkpoint ({type(err).__name__})",
-                           "give a file written by 'lanesim train'") from None
-    if not isinstance(state, dict) or state.get("format") != "lanesim-dqn-1":
-        raise LanesimError(path, "not a lanesim checkpoint",
-                           "give a file written by 'lanesim train'")
-    state["path"] = path
-    return state
-
-
-def check_signature(state: dict, space: gym.spaces.Dict, where: str) -> None:
-    """Refuse a checkpoint whose inputs the env does not provide in the same shape."""
-    wanted = state["observation_signature"]
-    have = space_signature(space)
-    for key, (shape, dtype) in wanted.items():
-        if key not in have:
-            raise LanesimError(where, f"checkpoint needs observation '{key}' that the env "
-                               "does not provide", f"enable [observation] {key} = true")
-        if have[key] != [shape, dtype]:
-            raise LanesimError(where, f"checkpoint expects '{key}' of shape {tuple(shape)} "
-                               f"{dtype}, the env gives {tuple(have[key][0])} {have[key][1]}",
-                               "use a scenario with the observation the model was trained on")
-
-
-# -- the policy for evaluation --------------------------------------------------------
-
-
-class DQNPolicy:
-    """Greedy policy from a checkpoint, for `lanesim eval` and batches."""
-
-    ego_driver = "agent"
-
-    def __init__(self, state: dict, name: str) -> None:
-        self.name = name
-        cfg = DQNConfig(**state["config"])
-        self.signature = state["observation_signature"]
-        self.net = QNetwork(self.signature, state["n_actions"], cfg.arch, cfg.dueling)
-        self.net.load_state_dict(state["online"])
-        self.net.eval()
-
-    def reset(self, seed: int | None = None) -> None:
-        pass
-
-    def act(self, obs: dict[str, np.ndarray], info: dict | None = None) -> int:
-        batch = {k: obs[k][None] for k in self.signature}
-        mask = (info or {}).get("action_mask")
-        return int(greedy_actions(self.net, batch, None if mask is None else mask[None])[0])
-
-
-def load_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | None):
-    """Registry factory for ``dqn`` (the bundled model) and ``dqn:<checkpoint>``."""
-    path = Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT
-    state = load_checkpoint(path)
-    name = f"dqn:{checkpoint}" if checkpoint else "dqn"
-    if observation_space is not None:
-        check_signature(state, observation_space, f"agent '{name}'")
-    return DQNPolicy(state, name)
-
-
-def policy_overrides(checkpoint: str | None) -> dict:
-    """The env settings a checkpoint was trained with (observation parts, safety)."""
-    state = load_checkpoint(Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT)
-    cfg = DQNConfig(**state["config"])
-    return {"observation": scenario_overrides(cfg)["observation"]}
-
-
 # -- 5. the training loop ----------------------------------------------------------------
 
 
-def make_env(scenario: str, overrides: dict):
-    """A thunk for the vector env (CleanRL's make_env): the agent never sees libsumo."""
+def make_env(scenario: str, overrides: dict, worker: bool = False):
+    """A thunk for the vector env (CleanRL's make_env): the agent never sees libsumo.
+
+    In a ``worker`` process (one env each) OpenCV and torch keep to one thread
+    before any work starts: with their default pools every worker spread over
+    all cores, and two workers ran slower than one in-process env.
+    """
     def thunk():
+        if worker:
+            import cv2
+
+            cv2.setNumThreads(1)
+            torch.set_num_threads(1)
         from lanesim.env import HighwayEnv
 
         return HighwayEnv(scenario, overrides=overrides)
@@ -518,10 +472,24 @@ def make_env(scenario: str, overrides: dict):
 
 
 def make_vector_env(cfg: DQNConfig, num_envs: int) -> gym.vector.VectorEnv:
-    fns = [make_env(cfg.scenario, scenario_overrides(cfg)) for _ in range(num_envs)]
-    if num_envs > 1:
+    parallel = num_envs > 1
+    fns = [make_env(cfg.scenario, scenario_overrides(cfg), worker=parallel)
+           for _ in range(num_envs)]
+    if parallel:
         return gym.vector.AsyncVectorEnv(fns, context="spawn")
     return gym.vector.SyncVectorEnv(fns)
+
+
+def learner_threads(cfg: DQNConfig) -> int:
+    """torch threads for the learner: as set, or the cores the env workers leave free.
+
+    One env runs in the learner's process, taking turns with it, so the learner
+    may use every core; N worker processes step while the learner updates.
+    """
+    if cfg.torch_threads:
+        return cfg.torch_threads
+    workers = cfg.num_envs if cfg.num_envs > 1 else 0
+    return max(1, (os.cpu_count() or 1) - workers)
 
 
 def _single(obs: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
@@ -547,13 +515,26 @@ class Collector:
         self.mask = infos["action_mask"]
         self.ended = np.zeros(self.n, bool)
 
-    def step(self, net: nn.Module, epsilon: float) -> list[dict]:
-        """One step of every env; returns the KPI rows of episodes that ended."""
+    def step(self, net: nn.Module, epsilon: float, while_stepping=None) -> list[dict]:
+        """One step of every env; returns the KPI rows of episodes that ended.
+
+        ``while_stepping()`` runs while env worker processes simulate (the learner's
+        updates, so learner and envs use the cores at the same time); with an
+        in-process env it runs before the step.
+        """
         greedy = greedy_actions(net, self.obs, self.mask)
         explore = self.rng.random(self.n) < epsilon
         actions = np.array([self.rng.choice(np.flatnonzero(self.mask[k])) if explore[k]
                             else greedy[k] for k in range(self.n)])
-        next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
+        if isinstance(self.envs, gym.vector.AsyncVectorEnv):
+            self.envs.step_async(actions)
+            if while_stepping is not None:
+                while_stepping()
+            next_obs, rewards, terminated, truncated, infos = self.envs.step_wait()
+        else:
+            if while_stepping is not None:
+                while_stepping()
+            next_obs, rewards, terminated, truncated, infos = self.envs.step(actions)
         for k in range(self.n):
             single = _single(next_obs, k)
             if self.ended[k]:  # NEXT_STEP autoreset: this observation starts an episode
@@ -575,14 +556,14 @@ class TrainingLog:
               "lane_changes", "collisions", "reason", "epsilon", "loss", "steps_per_s",
               "updates_per_s", "phase", "actor", "actor_steps_per_s", "actor_restarts"]
 
-    def __init__(self, folder: Path, resume: bool) -> None:
+    def __init__(self, folder: Path, resume: bool, resume_step: int | None = None) -> None:
         self.path = folder / "training.csv"
         self.folder = folder
         if not resume or not self.path.exists():
             with self.path.open("w", newline="") as f:
                 csv.DictWriter(f, fieldnames=self.FIELDS).writeheader()
         else:
-            self._upgrade_columns()
+            self._rewrite(resume_step)
         self.tb = None
         try:  # TensorBoard is optional
             from torch.utils.tensorboard import SummaryWriter
@@ -592,13 +573,19 @@ class TrainingLog:
             self.tb = None
         self.recent: deque = deque(maxlen=20)
 
-    def _upgrade_columns(self) -> None:
-        """A log written by an older lanesim gets today's columns before rows are added."""
+    def _rewrite(self, resume_step: int | None) -> None:
+        """Before a resumed run appends: drop the rows logged after the checkpoint it
+        resumes from (those episodes are run again, and would appear twice), and
+        give a log written by an older lanesim today's columns."""
         with self.path.open(newline="") as f:
             reader = csv.DictReader(f)
-            if reader.fieldnames == self.FIELDS:
-                return
+            fields = reader.fieldnames
             rows = list(reader)
+        kept = [r for r in rows if resume_step is None or not r.get("step")
+                or int(float(r["step"])) <= resume_step]
+        if fields == self.FIELDS and len(kept) == len(rows):
+            return
+        rows = kept
         tmp = self.path.with_name(".training.csv.tmp")
         with tmp.open("w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore")
@@ -685,7 +672,7 @@ def start_run(cfg: DQNConfig, out: Path, observation_space: gym.spaces.Dict, n_a
               resume: bool, init_from: str | None, log) -> Run:
     """A new run, a resumed one (everything restored but the replay memory), or one
     whose weights start from another checkpoint (transfer learning)."""
-    torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(learner_threads(cfg))
     signature = space_signature(observation_space)
     ckpt_path = out / CHECKPOINT_NAME
     run = Run(cfg, Learner(cfg, signature, n_actions), signature, n_actions,
@@ -711,18 +698,28 @@ def start_run(cfg: DQNConfig, out: Path, observation_space: gym.spaces.Dict, n_a
     elif init_from:
         init = load_checkpoint(init_from)
         check_signature(init, observation_space, str(init_from))
-        missing = run.learner.online.load_state_dict(init["online"], strict=False)
+        try:
+            missing = run.learner.online.load_state_dict(init["online"], strict=False)
+        except RuntimeError:  # same names, other shapes: another network
+            raise LanesimError(init_from, "its network does not fit this run's",
+                               "train with the same --arch as the checkpoint") from None
         run.learner.sync_target()
         log(f"initialised from {init['path']} (not loaded: {missing.missing_keys or 'none'})")
     return run
 
 
-def resolve_config(cfg: DQNConfig, out: Path, resume: bool) -> DQNConfig:
-    """On resume the saved config wins (only a larger step budget is taken)."""
+def resolve_config(cfg: DQNConfig, out: Path, resume: bool,
+                   init_from: str | None = None) -> DQNConfig:
+    """On resume the saved config wins (only a larger step budget is taken); a run
+    initialised from a checkpoint takes that checkpoint's network revision."""
     cfg.validate()
     if resume:
-        saved = DQNConfig(**load_checkpoint(out / CHECKPOINT_NAME)["config"])
+        saved = checkpoint_config(load_checkpoint(out / CHECKPOINT_NAME))
         cfg = dataclasses.replace(saved, total_steps=max(cfg.total_steps, saved.total_steps))
+    elif init_from:
+        source = checkpoint_config(load_checkpoint(init_from))
+        if source.arch == cfg.arch:
+            cfg = dataclasses.replace(cfg, net_version=source.net_version)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
     return cfg
@@ -733,27 +730,31 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
     """Train (or resume) into ``out``; returns the final checkpoint's path."""
     from tqdm import tqdm
 
-    cfg = resolve_config(cfg, out, resume)
+    cfg = resolve_config(cfg, out, resume, init_from)
     envs = make_vector_env(cfg, cfg.num_envs)
     try:
         run = start_run(cfg, out, envs.single_observation_space,
                         int(envs.single_action_space.n), resume, init_from, log)
         memory = ReplayMemory(cfg.buffer_size, run.signature, cfg.num_envs)
-        tlog = TrainingLog(out, resume=resume)
+        tlog = TrainingLog(out, resume=resume, resume_step=run.step if resume else None)
         log(f"replay memory: {memory.bytes_per_transition():.0f} bytes per transition, "
             f"{memory.bytes_per_transition() * cfg.buffer_size / 2**20:.0f} MiB for "
             f"{cfg.buffer_size} transitions")
         collector = Collector(envs, memory, run.rng)
         collector.reset([cfg.seed * 1000 + run.episode + k for k in range(cfg.num_envs)])
         loss, epsilon = math.nan, 1.0
+
+        def learn() -> None:  # runs while the env workers simulate a step
+            nonlocal loss
+            new_loss = run.maybe_update(memory, cfg.num_envs)
+            loss = loss if new_loss is None else new_loss
+
         t_start, steps_start, updates_start = time.perf_counter(), run.step, run.learner.updates
         bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
                    desc="Observing" if run.step < run.observe_until else "Training")
         while run.step < cfg.total_steps:
             epsilon = 1.0 if run.step < run.observe_until else linear_epsilon(cfg, run.step)
-            finished = collector.step(run.learner.online, epsilon)
-            new_loss = run.maybe_update(memory, cfg.num_envs)
-            loss = loss if new_loss is None else new_loss
+            finished = collector.step(run.learner.online, epsilon, while_stepping=learn)
             bar.update(cfg.num_envs)
             if run.step >= run.observe_until:
                 bar.set_description("Training")

@@ -130,3 +130,27 @@ def test_transfer_learning_with_frozen_convolutions(tmp_path, tiny_scenario):
     for k in conv:  # frozen: exactly the source's weights
         assert torch.equal(before[k], after[k])
     assert any(not torch.equal(before[k], after[k]) for k in head)  # the rest learned on
+
+
+def test_resume_drops_log_rows_written_after_its_checkpoint(tmp_path, tiny_scenario):
+    import shutil
+
+    import pandas as pd
+
+    cfg = config(tiny_scenario, "sensor", steps=100)
+    train(cfg, tmp_path, quiet=True, log=lambda *_: None)
+    shutil.copyfile(tmp_path / "checkpoint.pt", tmp_path / "at100.pt")
+    # A run that went on to 250 steps and logged episodes, then died before its
+    # next checkpoint: put back the step-100 checkpoint it would have left.
+    train(dataclasses.replace(cfg, total_steps=250), tmp_path, resume=True, quiet=True,
+          log=lambda *_: None)
+    after = pd.read_csv(tmp_path / "training.csv")
+    assert (after["step"] > 100).any()
+    shutil.copyfile(tmp_path / "at100.pt", tmp_path / "checkpoint.pt")
+    train(dataclasses.replace(cfg, total_steps=250), tmp_path, resume=True, quiet=True,
+          log=lambda *_: None)
+    log = pd.read_csv(tmp_path / "training.csv")
+    episodes = log.loc[log["phase"] == "train", "episode"].tolist()
+    assert episodes == list(range(1, len(episodes) + 1))  # each episode once, in order
+    assert log["step"].is_monotonic_increasing
+    assert load_checkpoint(tmp_path)["episode"] == episodes[-1]

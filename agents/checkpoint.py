@@ -1,0 +1,156 @@
+"""DQN checkpoints: writing, loading safely, checking the fit, and the greedy policy.
+
+A checkpoint is data, never code: it holds only tensors and plain Python values
+(dicts, lists, tuples, str, int, float, bool, None) and is loaded with
+``torch.load(..., weights_only=True)``, so a crafted file cannot run anything
+while it is read. Anything that is not a lanesim checkpoint — another pickle, a
+file of the wrong kind, a dict without its ``config`` — is refused as one
+:class:`~lanesim.errors.LanesimError` line. :class:`DQNPolicy` is the greedy
+policy `lanesim eval` and batches run (``dqn`` is the bundled model,
+``dqn:PATH`` any other checkpoint).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pickle
+import random
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from lanesim.errors import LanesimError
+
+CHECKPOINT_NAME = "checkpoint.pt"
+BUNDLED_CHECKPOINT = Path(__file__).parent / "checkpoints" / "dqn_highway3_dense.pt"
+FORMAT = "lanesim-dqn-1"
+REQUIRED = ("config", "observation_signature", "n_actions", "online")
+NOT_OURS_HINT = "give a file written by 'lanesim train'"
+
+
+def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
+    """What a checkpoint must match: each observation key's shape and dtype."""
+    return {k: [list(s.shape), str(s.dtype)] for k, s in space.spaces.items()}
+
+
+def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episode: int,
+                    epsilon: float, rng: np.random.Generator, n_actions: int) -> Path:
+    """Write atomically (a temp file in the same folder, then rename), plain types only."""
+    state = {
+        "format": FORMAT, "config": dataclasses.asdict(cfg),
+        "observation_signature": signature, "n_actions": int(n_actions),
+        "online": learner.online.state_dict(), "target": learner.target.state_dict(),
+        "optimizer": learner.optimizer.state_dict(), "updates": int(learner.updates),
+        "step": int(step), "episode": int(episode), "epsilon": float(epsilon),
+        "rng": {"numpy": rng.bit_generator.state, "python": random.getstate(),
+                "torch": torch.get_rng_state()},
+    }
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The checkpoint's contents (plus ``path``); refuses anything else in one line."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT_NAME
+    if not path.is_file():
+        raise LanesimError(path, "no such checkpoint", "give a checkpoint.pt or its folder")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:
+        # weights_only refuses any Python object (a class, a function): a checkpoint
+        # never holds one, and unpickling it would run the file's code.
+        what = ("it holds Python objects, which were not loaded"
+                if isinstance(err, pickle.UnpicklingError) and "Weights only" in str(err)
+                else type(err).__name__)
+        raise LanesimError(path, f"not a lanesim checkpoint ({what})", NOT_OURS_HINT) from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise LanesimError(path, "not a lanesim checkpoint", NOT_OURS_HINT)
+    missing = [key for key in REQUIRED if key not in state]
+    if missing:
+        raise LanesimError(path, f"checkpoint has no {', '.join(map(repr, missing))}",
+                           NOT_OURS_HINT)
+    if not isinstance(state["config"], dict):
+        raise LanesimError(path, "checkpoint's 'config' is not a table", NOT_OURS_HINT)
+    state["path"] = path
+    return state
+
+
+def checkpoint_config(state: dict):
+    """The run's :class:`~agents.dqn.DQNConfig`; a checkpoint from before the compact
+    network's revisions were numbered holds revision 1."""
+    from agents.dqn import DQNConfig
+
+    fields = {f.name for f in dataclasses.fields(DQNConfig)}
+    config = dict(state["config"])
+    unknown = sorted(set(config) - fields)
+    if unknown:
+        raise LanesimError(state.get("path", "checkpoint"),
+                           f"config has unknown keys {', '.join(unknown)}",
+                           "it was written by a newer lanesim; update lanesim")
+    config.setdefault("net_version", 1)
+    return DQNConfig(**config)
+
+
+def check_signature(state: dict, space: gym.spaces.Dict, where: str) -> None:
+    """Refuse a checkpoint whose inputs the env does not provide in the same shape."""
+    wanted = state["observation_signature"]
+    have = space_signature(space)
+    for key, (shape, dtype) in wanted.items():
+        if key not in have:
+            raise LanesimError(where, f"checkpoint needs observation '{key}' that the env "
+                               "does not provide", f"enable [observation] {key} = true")
+        if have[key] != [shape, dtype]:
+            raise LanesimError(where, f"checkpoint expects '{key}' of shape {tuple(shape)} "
+                               f"{dtype}, the env gives {tuple(have[key][0])} {have[key][1]}",
+                               "use a scenario with the observation the model was trained on")
+
+
+class DQNPolicy:
+    """Greedy policy from a checkpoint, for `lanesim eval` and batches."""
+
+    ego_driver = "agent"
+
+    def __init__(self, state: dict, name: str) -> None:
+        from agents.dqn import make_network
+
+        self.name = name
+        self.signature = state["observation_signature"]
+        self.net = make_network(checkpoint_config(state), self.signature, state["n_actions"])
+        self.net.load_state_dict(state["online"])
+        self.net.eval()
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def act(self, obs: dict[str, np.ndarray], info: dict | None = None) -> int:
+        from agents.dqn import greedy_actions
+
+        batch = {k: obs[k][None] for k in self.signature}
+        mask = (info or {}).get("action_mask")
+        return int(greedy_actions(self.net, batch, None if mask is None else mask[None])[0])
+
+
+def load_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | None) -> DQNPolicy:
+    """Registry factory for ``dqn`` (the bundled model) and ``dqn:<checkpoint>``."""
+    path = Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT
+    state = load_checkpoint(path)
+    name = f"dqn:{checkpoint}" if checkpoint else "dqn"
+    if observation_space is not None:
+        check_signature(state, observation_space, f"agent '{name}'")
+    return DQNPolicy(state, name)
+
+
+def policy_overrides(checkpoint: str | None) -> dict:
+    """The env settings a checkpoint was trained with (observation parts)."""
+    from agents.dqn import scenario_overrides
+
+    state = load_checkpoint(Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT)
+    return {"observation": scenario_overrides(checkpoint_config(state))["observation"]}
