@@ -13,7 +13,6 @@ policy `lanesim eval` and batches run (``dqn`` is the bundled model,
 from __future__ import annotations
 
 import dataclasses
-import os
 import pickle
 import random
 from pathlib import Path
@@ -23,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from lanesim.atomic import atomic_path
 from lanesim.errors import LanesimError
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -39,7 +39,7 @@ def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
 
 def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episode: int,
                     epsilon: float, rng: np.random.Generator, n_actions: int) -> Path:
-    """Write atomically (a temp file in the same folder, then rename), plain types only."""
+    """Write atomically (:func:`lanesim.atomic.atomic_path`), plain types only."""
     state = {
         "format": FORMAT, "config": dataclasses.asdict(cfg),
         "observation_signature": signature, "n_actions": int(n_actions),
@@ -49,9 +49,8 @@ def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episod
         "rng": {"numpy": rng.bit_generator.state, "python": random.getstate(),
                 "torch": torch.get_rng_state()},
     }
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
     return path
 
 

@@ -41,6 +41,7 @@ from agents.dqn import (
     space_signature,
     start_run,
 )
+from lanesim.atomic import write_text
 from lanesim.errors import LanesimError
 
 
@@ -255,8 +256,6 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
 
 def _write_actors(out: Path, pids: list[int], restarts: list[int]) -> None:
     """``actors.json``: each actor's process id and restart count (for people and tests)."""
-    tmp = out / ".actors.json.tmp"
-    tmp.write_text(json.dumps({"actors": [{"index": i, "pid": p, "restarts": r}
-                                          for i, (p, r) in enumerate(zip(pids, restarts,
-                                                                         strict=True))]}))
-    os.replace(tmp, out / "actors.json")
+    actors = [{"index": i, "pid": p, "restarts": r}
+              for i, (p, r) in enumerate(zip(pids, restarts, strict=True))]
+    write_text(out / "actors.json", json.dumps({"actors": actors}))

@@ -57,6 +57,7 @@ from agents.checkpoint import (  # noqa: F401
     save_checkpoint,
     space_signature,
 )
+from lanesim.atomic import atomic_open, atomic_path, write_text
 from lanesim.errors import LanesimError
 
 OBS_KINDS = ("image", "sensor", "both")
@@ -585,13 +586,10 @@ class TrainingLog:
                 or int(float(r["step"])) <= resume_step]
         if fields == self.FIELDS and len(kept) == len(rows):
             return
-        rows = kept
-        tmp = self.path.with_name(".training.csv.tmp")
-        with tmp.open("w", newline="") as f:
+        with atomic_open(self.path, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore")
             writer.writeheader()
-            writer.writerows(rows)
-        os.replace(tmp, self.path)
+            writer.writerows(kept)
 
     def episode(self, row: dict) -> None:
         with self.path.open("a", newline="") as f:
@@ -627,10 +625,9 @@ class TrainingLog:
         axes[0].legend()
         fig.tight_layout()
         path = self.folder / "learning_curve.png"
-        tmp = path.with_name(".learning_curve.tmp.png")
-        fig.savefig(tmp, dpi=110)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
-        os.replace(tmp, path)
         return path
 
 
@@ -721,7 +718,7 @@ def resolve_config(cfg: DQNConfig, out: Path, resume: bool,
         if source.arch == cfg.arch:
             cfg = dataclasses.replace(cfg, net_version=source.net_version)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+    write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2))
     return cfg
 
 
