@@ -207,6 +207,7 @@ class QNetwork(nn.Module):
             with torch.no_grad():
                 width += self.conv(torch.zeros(1, stack, h, w)).shape[1]
             self.conv.to(memory_format=torch.channels_last)
+        self.channels_last = self.conv is not None
         self.sensor_rnn: nn.LSTM | None = None
         self.sensor_mlp: nn.Module | None = None
         if "sensor" in signature:
@@ -235,7 +236,9 @@ class QNetwork(nn.Module):
             image = obs["image"]
             if image.dtype == torch.uint8:
                 image = image.float().mul_(1 / 255)
-            features.append(self.conv(image.contiguous(memory_format=torch.channels_last)))
+            if self.channels_last:
+                image = image.contiguous(memory_format=torch.channels_last)
+            features.append(self.conv(image))
         if self.sensor_rnn is not None:
             _, (h, _) = self.sensor_rnn(obs["sensor"].float())
             features.append(h[-1])
@@ -523,7 +526,8 @@ class Collector:
         updates, so learner and envs use the cores at the same time); with an
         in-process env it runs before the step.
         """
-        greedy = greedy_actions(net, self.obs, self.mask)
+        greedy = (greedy_actions(net, self.obs, self.mask) if epsilon < 1
+                  else np.zeros(self.n, np.int64))  # ε = 1: every action is random
         explore = self.rng.random(self.n) < epsilon
         actions = np.array([self.rng.choice(np.flatnonzero(self.mask[k])) if explore[k]
                             else greedy[k] for k in range(self.n)])
@@ -723,8 +727,11 @@ def resolve_config(cfg: DQNConfig, out: Path, resume: bool,
 
 
 def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None = None,
-          quiet: bool = False, log=print) -> Path:
-    """Train (or resume) into ``out``; returns the final checkpoint's path."""
+          quiet: bool = False, log=print, on_step=None) -> Path:
+    """Train (or resume) into ``out``; returns the final checkpoint's path.
+
+    ``on_step(run)``, if given, is called after every step of the envs (benchmarks).
+    """
     from tqdm import tqdm
 
     cfg = resolve_config(cfg, out, resume, init_from)
@@ -767,6 +774,8 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
                 bar.set_postfix(speed_kmh=f"{kpi['avg_speed_kmh']:.1f}", eps=f"{epsilon:.2f}")
             if run.step % cfg.checkpoint_every < cfg.num_envs:
                 run.checkpoint(epsilon)
+            if on_step is not None:
+                on_step(run)
         bar.close()
         ckpt = run.checkpoint(epsilon)
     finally:

@@ -1,60 +1,129 @@
-"""DQN training throughput: env steps/s and gradient updates/s per input kind.
+"""DQN training throughput: env steps/s collecting alone and while training.
 
-For image, sensor and both inputs, with 1 and 2 parallel envs, trains for
-``--steps`` environment steps after a short observing phase on
-``highway3/dense`` and prints the measured env steps per second (end to end,
-updates included) and updates per second, plus replay bytes per transition.
-Run: ``.venv/bin/python tools/bench_train.py [--steps 3000]``.
+Two tables on ``highway3/dense`` (resets included, rates over the timed steps):
+
+1. **Collection** — ε = 1 (random allowed actions), no learning, frames written
+   to a replay memory as in training: one in-process env, and two env worker
+   processes (``AsyncVectorEnv``, spawn) with each worker kept to one OpenCV and
+   one torch thread (as ``agents.dqn.make_env`` does) and, for comparison, with
+   the libraries' default thread pools (as before).
+2. **Training** — :func:`agents.dqn.train` with the default replay ratio (one
+   update of batch 32 every 4 env steps) for ``--steps`` steps after a 500-step
+   observing phase; env steps/s and updates/s of the training phase only.
+
+Each cell is the median of ``--repeats`` runs. Run:
+``.venv/bin/python tools/bench_train.py [--steps 2000 --collect-steps 600 --repeats 3]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import statistics
 import tempfile
+import time
 from pathlib import Path
 
-import pandas as pd
+import gymnasium as gym
+import numpy as np
 
-from agents.dqn import DQNConfig, ReplayMemory, scenario_overrides, space_signature, train
-from lanesim.env import HighwayEnv
+from agents.dqn import (
+    Collector,
+    DQNConfig,
+    ReplayMemory,
+    make_env,
+    make_vector_env,
+    scenario_overrides,
+    space_signature,
+    train,
+)
+
+INPUTS = {"image+sensor": "both", "sensor": "sensor"}
 
 
-def replay_bytes(obs: str) -> float:
+def vector_env(cfg: DQNConfig, how: str) -> gym.vector.VectorEnv:
+    if how == "1 in-process":
+        return make_vector_env(cfg, 1)
+    if how == "2 workers":
+        return make_vector_env(cfg, 2)
+    fns = [make_env(cfg.scenario, scenario_overrides(cfg), worker=False) for _ in range(2)]
+    return gym.vector.AsyncVectorEnv(fns, context="spawn")
+
+
+def collect_rate(obs: str, how: str, steps: int, seed: int) -> float:
+    """Env steps/s of ε = 1 collection into a replay memory (env start excluded)."""
     cfg = DQNConfig(obs=obs)
-    env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))
+    envs = vector_env(cfg, how)
     try:
-        signature = space_signature(env.observation_space)
+        memory = ReplayMemory(20_000, space_signature(envs.single_observation_space),
+                              envs.num_envs)
+        collector = Collector(envs, memory, np.random.default_rng(seed))
+        collector.reset([seed * 10 + k for k in range(envs.num_envs)])
+        for _ in range(20):  # first steps after the start: caches, page faults
+            collector.step(None, 1.0)
+        t0 = time.perf_counter()
+        for _ in range(steps // envs.num_envs):
+            collector.step(None, 1.0)
+        return (steps // envs.num_envs) * envs.num_envs / (time.perf_counter() - t0)
     finally:
-        env.close()
-    return ReplayMemory(1000, signature).bytes_per_transition()
+        envs.close()
 
 
-def measure(obs: str, num_envs: int, steps: int, arch: str) -> tuple[float, float]:
+def train_rate(obs: str, num_envs: int, steps: int, seed: int) -> tuple[float, float]:
+    """Env steps/s and updates/s of the training phase (observing excluded)."""
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = DQNConfig(obs=obs, arch=arch, num_envs=num_envs, total_steps=steps + 500,
+        cfg = DQNConfig(obs=obs, num_envs=num_envs, total_steps=steps + 500,
                         learning_starts=500, buffer_size=20_000, test_episodes=0,
-                        checkpoint_every=10**9, seed=1)
-        train(cfg, Path(tmp), quiet=True, log=lambda *_: None)
-        log = pd.read_csv(Path(tmp) / "training.csv")
-    last = log.iloc[-1]  # rates since the start of the run (observing included)
-    return float(last["steps_per_s"]), float(last["updates_per_s"])
+                        checkpoint_every=10**9, seed=seed)
+        marks: list[tuple[float, int, int]] = []
+        train(cfg, Path(tmp), quiet=True, log=lambda *_: None,
+              on_step=lambda run: marks.append((time.perf_counter(), run.step,
+                                                run.learner.updates)))
+    start = next(m for m in marks if m[1] >= 500)
+    end = marks[-1]
+    seconds = end[0] - start[0]
+    return (end[1] - start[1]) / seconds, (end[2] - start[2]) / seconds
+
+
+def median(values: list[float]) -> float:
+    return statistics.median(values)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=3000)
-    parser.add_argument("--arch", default="compact", choices=("compact", "seed"))
+    parser.add_argument("--steps", type=int, default=2000, help="training steps per run")
+    parser.add_argument("--collect-steps", type=int, default=600)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--skip-training", action="store_true")
     args = parser.parse_args()
-    print(f"highway3/dense, {args.arch} network, {args.steps} training steps after 500 "
-          f"observing, rates over the whole run; {platform.machine()}, {platform.python_version()}")
-    print(f"{'input':7s} {'envs':>4s} {'env steps/s':>12s} {'updates/s':>10s} "
-          f"{'replay B/transition':>20s}")
-    for obs in ("image", "sensor", "both"):
-        size = replay_bytes(obs)
+    print(f"highway3/dense, compact network, medians of {args.repeats}; "
+          f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"\ncollection only (ε = 1, {args.collect_steps} steps), env steps/s")
+    print(f"| {'inputs':12s} | {'envs':28s} | {'steps/s':>8s} | {'vs 1 env':>8s} |")
+    print(f"|{'-' * 14}|{'-' * 30}|{'-' * 10}|{'-' * 10}|")
+    for inputs, obs in INPUTS.items():
+        one = None
+        for how in ("1 in-process", "2 workers", "2 workers, default threads"):
+            rate = median([collect_rate(obs, how, args.collect_steps, seed)
+                           for seed in range(1, args.repeats + 1)])
+            one = one or rate
+            print(f"| {inputs:12s} | {how:28s} | {rate:8.0f} | {rate / one:7.2f}× |", flush=True)
+    if args.skip_training:
+        return
+    print(f"\ntraining ({args.steps} steps after 500 observing, 1 update / 4 steps, batch 32)")
+    print(f"| {'inputs':12s} | {'envs':>4s} | {'env steps/s':>11s} | {'updates/s':>9s} | "
+          f"{'vs 1 env':>8s} |")
+    print(f"|{'-' * 14}|{'-' * 6}|{'-' * 13}|{'-' * 11}|{'-' * 10}|")
+    for inputs, obs in INPUTS.items():
+        one = None
         for num_envs in (1, 2):
-            sps, ups = measure(obs, num_envs, args.steps, args.arch)
-            print(f"{obs:7s} {num_envs:4d} {sps:12.0f} {ups:10.1f} {size:20.0f}")
+            runs = [train_rate(obs, num_envs, args.steps, seed)
+                    for seed in range(1, args.repeats + 1)]
+            sps, ups = median([r[0] for r in runs]), median([r[1] for r in runs])
+            one = one or sps
+            print(f"| {inputs:12s} | {num_envs:4d} | {sps:11.0f} | {ups:9.1f} | "
+                  f"{sps / one:7.2f}× |", flush=True)
 
 
 if __name__ == "__main__":

@@ -154,3 +154,42 @@ def test_resume_drops_log_rows_written_after_its_checkpoint(tmp_path, tiny_scena
     assert episodes == list(range(1, len(episodes) + 1))  # each episode once, in order
     assert log["step"].is_monotonic_increasing
     assert load_checkpoint(tmp_path)["episode"] == episodes[-1]
+
+
+def _worker_threads(scenario, queue):
+    import cv2
+
+    from agents.dqn import make_env
+
+    env = make_env(scenario, {}, worker=True)()
+    try:
+        env.reset(seed=1)
+        queue.put((cv2.getNumThreads(), torch.get_num_threads()))
+    finally:
+        env.close()
+
+
+def test_an_env_worker_process_keeps_opencv_and_torch_to_one_thread(tiny_scenario):
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_worker_threads, args=(tiny_scenario, queue))
+    proc.start()
+    try:
+        assert queue.get(timeout=120) == (1, 1)
+    finally:
+        proc.join(timeout=60)
+    assert proc.exitcode == 0
+
+
+def test_two_env_processes_train_while_the_learner_updates(tmp_path, tiny_scenario):
+    cfg = dataclasses.replace(config(tiny_scenario, "sensor", steps=160), num_envs=2)
+    ckpt = train(cfg, tmp_path, quiet=True, log=lambda *_: None)
+    state = load_checkpoint(ckpt)
+    # 100 steps after the 60 observing ones, one update per 4 steps.
+    assert state["step"] == 160 and state["updates"] == 25
+    import pandas as pd
+
+    log = pd.read_csv(tmp_path / "training.csv")
+    assert set(log["actor"]) == {0, 1}
