@@ -148,7 +148,6 @@ def scenario_frames(scenario: str, frames: int, agent: str = "sumo", seed: int =
 
 
 def _main_scenario(options: argparse.Namespace) -> int:
-    import cv2
     from tqdm import tqdm
 
     from lanesim.augment import preset
@@ -178,8 +177,8 @@ def _main_scenario(options: argparse.Namespace) -> int:
                      "time_s": round(item.time_s, 3), "road": item.road_id,
                      **monitor.score.row()})
         if item.index % options.overlay_every == 0:
-            picture = _draw_overlay(monitor, item.frame)
-            cv2.imwrite(str(overlays / f"frame_{item.index:05d}.png"), picture[:, :, ::-1])
+            _write_image(overlays / f"frame_{item.index:05d}.png",
+                         _draw_overlay(monitor, item.frame))
     summary = summarise(scores)
     _write_csv(out / "frames.csv", rows)
     head = {"scenario": options.source, "agent": options.agent, "seed": options.seed,
