@@ -91,6 +91,7 @@ from lanesim.sensor import RaySensor
 from lanesim.sumo import EgoState, Simulation, Snapshot, SumoConfig, sumo_version
 from lanesim.traffic import EGO_TYPE_ID, ego_route, write_route_file
 from lanesim.warmstate import WarmStates
+from lanesim.window import RouteCoordinates, TrafficWindow
 
 EGO_ID = "ego"
 SUMO_SEED_RANGE = 2**31 - 1
@@ -155,6 +156,9 @@ class HighwayEnv(gym.Env):
         self._folder: Path | None = None
         self._route_file: Path | None = None
         self._warm_states: WarmStates | None = None
+        self._window = (TrafficWindow(self.network, RouteCoordinates(self.network, self.route),
+                                      sc.window, keep_out_m=obs.sensor_range_m + 20.0)
+                        if sc.window is not None else None)
         self._snap: Snapshot | None = None
         self._ego: EgoState | None = None
         self._frame: np.ndarray | None = None
@@ -174,8 +178,8 @@ class HighwayEnv(gym.Env):
         self._wall_start = time.perf_counter()
         if sc.reset_mode == "warm_state":
             if self._warm_states is None:
-                self._warm_states = WarmStates(sc, self._route_file)
-            self._warm_states.start(self._sim, self.sumo_seed, self._sumo_config)
+                self._warm_states = WarmStates(sc, self._route_file, self._sumo_config)
+            self._warm_states.start(self._sim, self.sumo_seed)
         else:
             self._sim.start(self._sumo_config(self.sumo_seed, None))
             warmup_steps = round(sc.traffic.warmup_s / sc.step_length_s)
@@ -199,6 +203,8 @@ class HighwayEnv(gym.Env):
             self._sim.set_control("sumo_driver")
         else:
             self._sim.set_control("sumo_keep_lane")
+        if self._window is not None:
+            self._window.start(self._sim, EGO_ID, snap.ego, snap.time_s)
         self._snap, self._ego = snap, snap.ego
         self._frame = None
         if self.renderer.options.augment.per_frame:  # only then: default runs draw as before
@@ -246,6 +252,8 @@ class HighwayEnv(gym.Env):
                                                       sc.ego.max_speed_mps))
                 self._sim.set_target_speed(self.target_speed_mps)
         snap = self._sim.advance(sc.steps_per_decision)
+        if self._window is not None and snap.ego is not None:
+            self._window.maintain(snap.ego, snap.time_s)
         self._snap = snap
         self._frame = None
         if snap.ego is not None:
@@ -304,7 +312,10 @@ class HighwayEnv(gym.Env):
             net_file=sc.network_file, route_files=(self._route_file,), seed=seed,
             step_length_s=sc.step_length_s,
             lane_change_duration_s=sc.episode.lane_change_duration_s,
-            time_to_teleport_s=sc.episode.time_to_teleport_s, load_state=load_state)
+            time_to_teleport_s=sc.episode.time_to_teleport_s, load_state=load_state,
+            # The window puts vehicles back anywhere on an edge: one vehicle waiting
+            # to enter at the edge's start must not hold up the others (SUMO's default).
+            extra_args=("--eager-insert", "true") if self._window is not None else ())
 
     def _observation_image(self, view: DecisionView) -> np.ndarray:
         return gray(self._image_renderer.render(view.ego, view.snapshot.neighbours))

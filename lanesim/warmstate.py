@@ -57,8 +57,10 @@ def _sha256(path: Path) -> str:
 class WarmStates:
     """The pool of warmed-up states of one scenario (and one generated route file)."""
 
-    def __init__(self, scenario: Scenario, route_file: Path, root: Path | None = None) -> None:
+    def __init__(self, scenario: Scenario, route_file: Path, config_for: ConfigFor,
+                 root: Path | None = None) -> None:
         self.scenario = scenario
+        self.config_for = config_for
         self.pool = scenario.episode.warm_states
         self.recipe = {
             "format": FORMAT, "sumo": sumo_version(),
@@ -68,6 +70,7 @@ class WarmStates:
             "warmup_s": scenario.traffic.warmup_s,
             "lane_change_duration_s": scenario.episode.lane_change_duration_s,
             "time_to_teleport_s": scenario.episode.time_to_teleport_s,
+            "sumo_args": list(config_for(0, None).extra_args),
         }
         key = hashlib.sha256(json.dumps(self.recipe, sort_keys=True).encode()).hexdigest()[:16]
         slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario.name).strip("_") or "scenario"
@@ -100,7 +103,7 @@ class WarmStates:
             self._trusted[slot] = seen
         return ok
 
-    def build(self, sim: Simulation, slot: int, config_for: ConfigFor) -> Path:
+    def build(self, sim: Simulation, slot: int) -> Path:
         """Simulate slot's warm-up (SUMO seed = slot) and save it; return the state file."""
         self._trusted.pop(slot, None)
         try:
@@ -109,7 +112,7 @@ class WarmStates:
             raise LanesimError(str(self.folder), f"cannot create the warm-state cache: "
                                f"{err.strerror or err}",
                                "set LANESIM_CACHE to a folder you can write to") from None
-        sim.start(config_for(slot, None))
+        sim.start(self.config_for(slot, None))
         sim.advance(round(self.scenario.traffic.warmup_s / self.scenario.step_length_s))
         state = self.state_path(slot)
         with atomic_path(state) as tmp:
@@ -118,24 +121,24 @@ class WarmStates:
             {"recipe": self.recipe, "slot": slot, "sha256": _sha256(state)}, indent=1))
         return state
 
-    def start(self, sim: Simulation, seed: int, config_for: ConfigFor) -> None:
+    def start(self, sim: Simulation, seed: int) -> None:
         """Start ``sim`` for an episode with SUMO seed ``seed`` from its warmed-up state."""
         slot = self.slot(seed)
         state = self.state_path(slot)
         if not self.is_valid(slot):
-            self.build(sim, slot, config_for)
+            self.build(sim, slot)
         try:
-            sim.start(config_for(seed, state))
+            sim.start(self.config_for(seed, state))
         except SumoError:
             # A state that matched its record but that SUMO refuses (a SUMO bug or
             # a file changed within the same second): make it again, once.
-            self.build(sim, slot, config_for)
-            sim.start(config_for(seed, state))
+            self.build(sim, slot)
+            sim.start(self.config_for(seed, state))
 
-    def warm(self, sim: Simulation, seeds: list[int], config_for: ConfigFor) -> list[Path]:
+    def warm(self, sim: Simulation, seeds: list[int]) -> list[Path]:
         """Make sure the states for ``seeds`` exist; return their files."""
         slots = sorted({self.slot(s) for s in seeds})
         for slot in slots:
             if not self.is_valid(slot):
-                self.build(sim, slot, config_for)
+                self.build(sim, slot)
         return [self.state_path(slot) for slot in slots]
