@@ -332,18 +332,24 @@ class ReplayMemory:
     def _stacked(self, key: str, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
         depth = self.stack[key]
         frames = self.frames[key]
-        out = np.empty((len(index), depth, *frames.shape[2:]), frames.dtype)
+        # Images are stacked frame-last in memory and handed out as a (N, stack, H, W)
+        # view of that: the channels-last layout the convolutions run in, without a
+        # transposing copy of each batch.
+        images = frames.ndim == 4
+        out = np.empty((len(index), *frames.shape[2:], depth) if images
+                       else (len(index), depth, *frames.shape[2:]), frames.dtype)
+        layers = np.moveaxis(out, -1, 1) if images else out
         idx = index.copy()
         started = np.zeros(len(index), bool)  # reached this episode's first frame
         for k in range(depth - 1, -1, -1):
-            out[:, k] = frames[stream, idx]
+            layers[:, k] = frames[stream, idx]
             started |= self.first[stream, idx]
             back = (idx - 1) % self.size
             # Before an episode's first frame, or where older frames were overwritten
             # (``idx`` is the oldest slot, the cursor), the stack repeats that frame.
             blocked = started | ~self.written[stream, back] | (idx == self.cursor[stream])
             idx = np.where(blocked, idx, back)
-        return out
+        return layers
 
     def _obs(self, stream: np.ndarray, index: np.ndarray) -> dict[str, np.ndarray]:
         obs = {}
