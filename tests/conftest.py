@@ -51,3 +51,12 @@ def straight_net(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def lane_drop_net(tmp_path_factory) -> Path:
     return build_lane_drop_road(tmp_path_factory.mktemp("lanedrop"))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _warm_state_cache(tmp_path_factory):
+    """Warmed-up states go to a folder of this test session, not the user's cache."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("LANESIM_CACHE", str(tmp_path_factory.mktemp("lanesim-cache")))
+    yield
+    mp.undo()

@@ -1,0 +1,183 @@
+"""The fast simulation settings: warm-state resets, whole-step decisions, the traffic window."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from lanesim.actions import Action
+from lanesim.env import HighwayEnv
+from lanesim.errors import LanesimError
+from lanesim.scenario import load_scenario
+
+WARM = {"episode": {"duration_s": 15.0, "step_length_s": 0.5, "reset": "warm_state",
+                    "warm_states": 2},
+        "traffic": {"warmup_s": 40.0}}
+WINDOW = {"behind_m": 250.0, "ahead_m": 400.0}
+
+
+def overrides(**sections):
+    merged = {k: dict(v) for k, v in WARM.items()}
+    for k, v in sections.items():
+        merged.setdefault(k, {}).update(v)
+    return merged
+
+
+def body(state: bytes) -> bytes:
+    return state[state.index(b"<snapshot"):]
+
+
+def kpi_row(env: HighwayEnv, seed: int) -> dict:
+    env.reset(seed=seed)
+    while True:
+        _, _, terminated, truncated, info = env.step(Action.IDLE)
+        if terminated or truncated:
+            row = dict(info["kpi"])
+            row.pop("wall_time_s")
+            return row
+
+
+def test_warm_state_reset_repeats_per_seed_and_differs_across_seeds():
+    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
+    try:
+        first, other, again = kpi_row(env, 3), kpi_row(env, 5), kpi_row(env, 3)
+    finally:
+        env.close()
+    assert first == again
+    assert first != other
+    # Seeds 3 and 5 share the pool's slot 1: the episodes still differ, by SUMO's seed.
+    assert first["seed"] == 3 and other["seed"] == 5
+
+
+def test_a_state_built_by_one_env_is_loaded_by_the_next():
+    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
+    try:
+        row = kpi_row(env, 8)
+        state = env._warm_states.state_path(0)
+    finally:
+        env.close()
+    fresh = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
+    try:
+        assert kpi_row(fresh, 8) == row  # built by one env, loaded by the next
+    finally:
+        fresh.close()
+    assert state.is_file()
+
+
+@pytest.mark.parametrize("damage", ["corrupt", "truncated", "stale record", "no record"])
+def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
+    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
+    try:
+        expected = kpi_row(env, 4)
+        warm = env._warm_states
+        state, record = warm.state_path(0), warm.folder / "slot0000.json"
+        good = state.read_bytes()
+        if damage == "corrupt":
+            state.write_bytes(good.replace(b"<vehicle ", b"<vehicle speed=\"x\" ", 3))
+        elif damage == "truncated":
+            state.write_bytes(good[: len(good) // 2])
+        elif damage == "stale record":
+            meta = json.loads(record.read_text())
+            meta["recipe"]["sumo"] = "0.0.0"
+            record.write_text(json.dumps(meta))
+        else:
+            record.unlink()
+        fresh = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
+        env.close()
+        try:
+            assert kpi_row(fresh, 4) == expected
+            # Made again, the same state (SUMO's header comment has the time in it).
+            assert body(state.read_bytes()) == body(good)
+            assert json.loads(record.read_text())["recipe"] == warm.recipe
+        finally:
+            fresh.close()
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("interval, step", [(0.15, 0.1), (0.75, 0.5), (0.5, 0.3), (0.2, 0.5)])
+def test_a_decision_interval_that_is_not_a_whole_number_of_steps_is_refused(interval, step):
+    with pytest.raises(LanesimError, match="not a whole number of SUMO steps"):
+        load_scenario("highway3/dense", {"episode": {"decision_interval_s": interval,
+                                                     "step_length_s": step}})
+
+
+def test_the_reference_is_one_key_away():
+    sc = load_scenario("highway3/dense", {"episode": {"reference": True, "step_length_s": 0.5,
+                                                      "reset": "warm_state"},
+                                          "traffic": {"window": WINDOW}})
+    assert (sc.step_length_s, sc.steps_per_decision, sc.reset_mode, sc.window) == (
+        0.1, 5, "warmup", None)
+    with pytest.raises(LanesimError, match="whole number"):
+        load_scenario("highway3/dense", {"episode": {"reference": True, "step_length_s": 0.25,
+                                                     "decision_interval_s": 0.25}})
+
+
+@pytest.mark.parametrize("window, message", [
+    ({"behind_m": 300.0}, "needs both"),
+    ({"behind_m": 150.0, "ahead_m": 600.0}, "at least 200 m"),
+])
+def test_a_window_inside_the_sensor_range_is_refused(window, message):
+    with pytest.raises(LanesimError, match=message):
+        load_scenario("highway3/dense", {"traffic": {"window": window}})
+
+
+def _first_sightings(env: HighwayEnv, seed: int, decisions: int) -> tuple[list, set]:
+    """(distance at which each vehicle was first seen after the first decision, all ids)."""
+    env.reset(seed=seed)
+    seen = set(env.snapshot.neighbours.ids)
+    first_seen, every = [], set(seen)
+    for _ in range(decisions):
+        _, _, terminated, truncated, _ = env.step(Action.IDLE)
+        snap = env.snapshot
+        if terminated or truncated or snap.ego is None:
+            break
+        centres = snap.neighbours.centres_m()
+        for i, vid in enumerate(snap.neighbours.ids):
+            if vid not in seen:
+                first_seen.append((vid, float(np.linalg.norm(centres[i] - snap.ego.centre_m))))
+                seen.add(vid)
+        every |= set(snap.neighbours.ids)
+    return first_seen, every
+
+
+def test_with_the_window_no_vehicle_appears_within_sensor_range():
+    sc_overrides = overrides(traffic={"window": WINDOW, "warmup_s": 120.0},
+                             episode={"duration_s": 60.0})
+    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=sc_overrides)
+    try:
+        first_seen, _ = _first_sightings(env, seed=2, decisions=120)
+        alive = len(env._sim.api.vehicle.getIDList())
+        window = env._window
+    finally:
+        env.close()
+    assert first_seen, "the ego met no vehicle at all"
+    # Vehicles enter the 100 m view at its edge (a decision is 0.5 s, closing
+    # speeds are below 20 m/s), never inside it.
+    closest = min(d for _, d in first_seen)
+    assert closest > 88.0, sorted(first_seen, key=lambda x: x[1])[:3]
+    assert window.inserted > 0  # ghosts did come back
+    assert alive < 80  # the whole road holds ~200 vehicles at this point
+
+
+def test_with_the_window_on_ramp_traffic_still_arrives_from_the_ramp():
+    sc_overrides = overrides(traffic={"window": WINDOW, "warmup_s": 120.0},
+                             episode={"duration_s": 60.0}, ego={"start_lane": 0})
+    env = HighwayEnv("onramp/default", ego_driver="sumo_keep_lane", overrides=sc_overrides)
+    try:
+        ramp_edges = set(env.network.edges) - set(env.route)
+        assert ramp_edges
+        env.reset(seed=1)
+        from_ramp = set()
+        for _ in range(120):
+            _, _, terminated, truncated, _ = env.step(Action.IDLE)
+            if terminated or truncated:
+                break
+            nb = env.snapshot.neighbours
+            from_ramp |= {v for v, road in zip(nb.ids, nb.road_ids, strict=True)
+                          if road in ramp_edges}
+    finally:
+        env.close()
+    assert from_ramp, "no vehicle came down the ramp past the ego"
