@@ -121,8 +121,9 @@ class DQNConfig:
     net_version: int = 2
     """compact network revision: 1 the original (16c8s4-32c4s2 convs, 256 wide), 2 leaner
     (8c4s4-16c3s2 convs, 128 wide; 2-3x cheaper updates); checkpoints without it are 1"""
-    torch_threads: int = 0
-    """learner's torch threads; 0: the cores the env processes leave free (at least 1)"""
+    torch_threads: int = 1
+    """learner's torch threads; 0: the cores the env processes leave free. 2 threads
+    were 1.45x faster on an idle 2-core machine but 5-10x slower on a busy one"""
 
     def validate(self) -> DQNConfig:
         checks = [
