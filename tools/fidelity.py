@@ -10,9 +10,10 @@ changes lanes only when forced), mean vehicles within 100 m of the ego within
 ±5 %, and each lane's share of the trucks within 100 m within ±5 points. A
 criterion passes when its point estimate is inside the tolerance; its paired
 95 % Student-t interval is printed beside it, flagged "not resolved at this n"
-when it is wider than the tolerance. Per-episode rows go to
-``runs/fidelity/<scenario>-<config>.csv``; the exit status is 0 when every
-criterion of every candidate passes. Run:
+when it is wider than the tolerance (unless it lies wholly beyond it). Per-episode
+rows go to ``runs/fidelity/<scenario>-<config>.csv`` (``--rescore`` prints the
+tables from them again); the exit status is 0 when every criterion of every
+candidate passes. Run:
 ``.venv/bin/python tools/fidelity.py [--scenario highway3/dense] [--seeds 40]
 [--config 'step0.25={"episode":{"step_length_s":0.25}}'] [--workers 2]``.
 """
@@ -84,9 +85,12 @@ class Paired:
     def passes(self, tolerance: float) -> bool:
         return abs(self.estimate) <= tolerance
 
-    def resolved(self, tolerance: float) -> bool:
-        """Is the 95 % interval no wider than the tolerance band?"""
-        return (self.ci_high - self.ci_low) / 2 <= tolerance
+    def note(self, tolerance: float) -> str:
+        """Can this n tell? A CI wholly beyond the tolerance fails for sure; one wider
+        than the tolerance band cannot tell a pass from a fail."""
+        if self.ci_low > tolerance or self.ci_high < -tolerance:
+            return "fails beyond the CI"
+        return "not resolved at this n" if (self.ci_high - self.ci_low) / 2 > tolerance else ""
 
 
 def paired(reference: Sequence[float], candidate: Sequence[float], relative: bool) -> Paired:
@@ -241,9 +245,13 @@ def per_seed(rows: list[dict], agent: str, column: str, seeds: Sequence[int]) ->
     values = []
     for seed in seeds:
         row = by_seed.get(seed, {})
-        absent = 0.0 if column.startswith("truck_share_lane") and row.get("truck_samples") \
-            else math.nan
-        values.append(float(row.get(column, absent)))
+        raw = row.get(column, "")  # rows read back from a CSV hold "" where a value was absent
+        if raw == "":
+            saw_trucks = float(row.get("truck_samples") or 0) > 0
+            values.append(0.0 if column.startswith("truck_share_lane") and saw_trucks
+                          else math.nan)
+        else:
+            values.append(float(raw))
     return values
 
 
@@ -276,9 +284,8 @@ def table(checks: list[tuple[str, Criterion, Paired]]) -> tuple[str, bool]:
         unit = "%" if crit.relative else " pt"
         scale = 100 if crit.relative else 1
         change = f"{scale * p.estimate:+.1f}{unit}"
-        if crit.relative:
-            change = f"×{p.candidate_mean / p.reference_mean:.3f} ({change})" \
-                if p.reference_mean else change
+        if crit.relative and p.reference_mean:
+            change = f"×{p.candidate_mean / p.reference_mean:.3f} ({change})"
         rows.append({
             "driver": agent, "criterion": crit.label, "n": p.n,
             "reference": f"{p.reference_mean:.2f}", "candidate": f"{p.candidate_mean:.2f}",
@@ -286,10 +293,8 @@ def table(checks: list[tuple[str, Criterion, Paired]]) -> tuple[str, bool]:
             "95 % CI": f"[{scale * p.ci_low:+.1f}, {scale * p.ci_high:+.1f}]{unit}",
             "tolerance": f"±{scale * crit.tolerance:g}{unit}",
             "verdict": "PASS" if ok else "FAIL",
-            "note": "" if p.resolved(crit.tolerance) else "not resolved at this n"})
-    columns = ["driver", "criterion", "n", "reference", "candidate", "change", "95 % CI",
-               "tolerance", "verdict", "note"]
-    return format_table(rows, columns), all_pass
+            "note": p.note(crit.tolerance)})
+    return format_table(rows, list(rows[0]) if rows else []), all_pass
 
 
 def write_rows(rows: list[dict], path: Path) -> None:
@@ -326,6 +331,8 @@ def get_options(args: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--duration", type=float, default=None,
                         help="episode.duration_s for every config (default: the scenario's)")
     parser.add_argument("--out", type=Path, default=Path("runs/fidelity"))
+    parser.add_argument("--rescore", action="store_true", help="run nothing: print the "
+                        "tables from the CSVs the same command wrote before")
     return parser.parse_args(args)
 
 
@@ -336,6 +343,14 @@ def main(options: argparse.Namespace) -> int:
     configs = {"reference": REFERENCE, "shipped": {}, **dict(options.config)}
     results: dict[str, list[dict]] = {}
     speed: dict[str, str] = {}
+    csv_path = {name: options.out / f"{options.scenario.replace('/', '_')}-{name}.csv"
+                for name in configs}
+    if options.rescore:
+        for name, path in csv_path.items():
+            with path.open(newline="") as f:
+                results[name] = list(csv.DictReader(f))
+            speed[name] = f"rows from {path}"
+        return report(options.scenario, seeds, results, speed)
     with multiprocessing.get_context("spawn").Pool(options.workers, _init_worker) as pool:
         for name, overrides in configs.items():
             tasks = [(name, options.scenario, merge(common, overrides), agent, seed)
@@ -343,7 +358,7 @@ def main(options: argparse.Namespace) -> int:
             start = time.perf_counter()
             results[name] = rows = list(pool.imap_unordered(run_task, tasks))
             wall_s = time.perf_counter() - start
-            write_rows(rows, options.out / f"{options.scenario.replace('/', '_')}-{name}.csv")
+            write_rows(rows, csv_path[name])
             ok = [r for r in rows if r["reason"] != "error"]
             used = ok[0] if ok else {}
             speed[name] = (f"{wall_s:.0f} s wall for {len(rows)} episodes "
@@ -352,12 +367,18 @@ def main(options: argparse.Namespace) -> int:
             print(f"{name}: {json.dumps(overrides)} → step {used.get('step_length_s')} s, "
                   f"{used.get('reset_mode')}, {used.get('window')}; {speed[name]} with "
                   f"{options.workers} workers", flush=True)
+    return report(options.scenario, seeds, results, speed)
+
+
+def report(scenario: str, seeds: list[int], results: dict[str, list[dict]],
+           speed: dict[str, str]) -> int:
+    """Print each candidate's table against the reference; 0 when everything passes."""
     everything_passes = True
-    for name in list(configs)[1:]:
+    for name in list(results)[1:]:
         text, ok = table(compare(results["reference"], results[name], seeds))
         failed = any(r["reason"] == "error" for r in results[name] + results["reference"])
         everything_passes &= ok and not failed
-        print(f"\n{options.scenario}: {name} vs reference, {len(seeds)} paired seeds "
+        print(f"\n{scenario}: {name} vs reference, {len(seeds)} paired seeds "
               f"({seeds[0]}..{seeds[-1]}); {name}: {speed[name]}; reference: "
               f"{speed['reference']}{'; episodes FAILED' if failed else ''}")
         print(text)

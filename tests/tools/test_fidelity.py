@@ -22,8 +22,8 @@ def test_paired_relative_difference_and_t_interval():
     assert p.estimate == pytest.approx(0.1)
     assert (p.ci_low, p.ci_high) == pytest.approx(((2 - half) / 20, (2 + half) / 20))
     assert p.passes(0.1) and not p.passes(0.099)
-    assert not p.resolved(0.1)  # half-width 0.124 > 0.1
-    assert p.resolved(half / 20 + 1e-9)
+    assert p.note(0.1) == "not resolved at this n"  # half-width 0.124 > 0.1
+    assert p.note(half / 20 + 1e-9) == ""
 
 
 def test_paired_absolute_drops_seeds_missing_on_either_side():
@@ -34,11 +34,13 @@ def test_paired_absolute_drops_seeds_missing_on_either_side():
     assert (p.n, p.reference_mean, p.candidate_mean) == pytest.approx((3, 50, 146 / 3))
     assert p.estimate == pytest.approx(-4 / 3)
     assert (p.ci_low, p.ci_high) == pytest.approx((-4 / 3 - half, -4 / 3 + half))
+    wholly_above = paired([1.0, 2.0, 3.0], [11.0, 12.5, 13.0], relative=False)  # CI [9.4, 10.9]
+    assert not wholly_above.passes(5) and wholly_above.note(5) == "fails beyond the CI"
 
 
 def test_paired_zero_reference():
     same = paired([0, 0], [0, 0], relative=True)
-    assert same.estimate == 0 and same.passes(0.1) and same.resolved(0.1)
+    assert same.estimate == 0 and same.passes(0.1) and same.note(0.1) == ""
     assert not paired([0, 0], [1, 0], relative=True).passes(0.1)
     assert paired([], [], relative=True).n == 0
 
@@ -99,3 +101,12 @@ def test_per_seed_orders_by_seed_and_fills_unseen_lanes():
     assert per_seed(rows, "sumo", "truck_share_lane0", [1, 2, 3])[1] == 0.25
     lane2 = per_seed(rows, "sumo", "truck_share_lane2", [1, 2, 3])
     assert math.isnan(lane2[0]) and lane2[1] == 0.0 and math.isnan(lane2[2])
+
+
+def test_per_seed_reads_rows_back_from_csv_text():
+    rows = [{"agent": "sumo", "seed": "1", "reason": "timeout", "truck_samples": "0",
+             "truck_share_lane1": ""},
+            {"agent": "sumo", "seed": "2", "reason": "timeout", "truck_samples": "5",
+             "truck_share_lane1": ""}]
+    lane1 = per_seed(rows, "sumo", "truck_share_lane1", [1, 2])
+    assert math.isnan(lane1[0]) and lane1[1] == 0.0
