@@ -172,14 +172,9 @@ class HighwayEnv(gym.Env):
         # SUMO's --seed is a 32-bit int: larger seeds are folded into its range.
         self.sumo_seed = int(seed) % SUMO_SEED_RANGE if seed is not None else int(
             self.np_random.integers(0, SUMO_SEED_RANGE))
-        if self._route_file is None:
-            self._folder = Path(tempfile.mkdtemp(prefix="lanesim-"))
-            self._route_file = write_route_file(sc, self.network, self._folder)
         self._wall_start = time.perf_counter()
         if sc.reset_mode == "warm_state":
-            if self._warm_states is None:
-                self._warm_states = WarmStates(sc, self._route_file, self._sumo_config)
-            self._warm_states.start(self._sim, self.sumo_seed)
+            self._warm_pool().start(self._sim, self.sumo_seed)
         else:
             self._sim.start(self._sumo_config(self.sumo_seed, None))
             warmup_steps = round(sc.traffic.warmup_s / sc.step_length_s)
@@ -306,10 +301,30 @@ class HighwayEnv(gym.Env):
 
     # -- helpers -------------------------------------------------------------
 
+    def warm(self, seeds: list[int] | None = None) -> tuple[int, int]:
+        """Build the warmed-up states that episodes with ``seeds`` (default: any
+        seed) start from, ahead of time; returns (states needed, states built).
+
+        Leaves SUMO stopped or at a finished warm-up: call ``reset`` next.
+        """
+        self._done = True
+        return self._warm_pool().warm(self._sim, seeds)
+
+    def _warm_pool(self) -> WarmStates:
+        if self._warm_states is None:
+            self._warm_states = WarmStates(self.scenario, self._routes(), self._sumo_config)
+        return self._warm_states
+
+    def _routes(self) -> Path:
+        if self._route_file is None:
+            self._folder = Path(tempfile.mkdtemp(prefix="lanesim-"))
+            self._route_file = write_route_file(self.scenario, self.network, self._folder)
+        return self._route_file
+
     def _sumo_config(self, seed: int, load_state: Path | None) -> SumoConfig:
         sc = self.scenario
         return SumoConfig(
-            net_file=sc.network_file, route_files=(self._route_file,), seed=seed,
+            net_file=sc.network_file, route_files=(self._routes(),), seed=seed,
             step_length_s=sc.step_length_s,
             lane_change_duration_s=sc.episode.lane_change_duration_s,
             time_to_teleport_s=sc.episode.time_to_teleport_s, load_state=load_state,
@@ -398,6 +413,7 @@ class HighwayEnv(gym.Env):
         if self._folder is not None:
             shutil.rmtree(self._folder, ignore_errors=True)
             self._folder = self._route_file = None
+            self._warm_states = None
         self._done = True
 
 

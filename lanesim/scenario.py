@@ -123,9 +123,9 @@ class EpisodeConfig:
     reset: str = option("warmup", doc="'warm_state': start from a cached warmed-up SUMO "
                         "state (lanesim.warmstate); 'warmup': simulate the warm-up each reset",
                         choices=("warm_state", "warmup"))
-    warm_states: int = option(16, doc="warmed-up states per scenario; episode seed s starts "
-                              "from state s mod this, continued with SUMO seed s", min=1,
-                              max=4096)
+    warm_states: int = option(64, doc="warmed-up states per scenario; an episode starts from "
+                              "the one its seed hashes to, continued with its own SUMO seed",
+                              min=1, max=4096)
     reference: bool = option(False, doc="run the fidelity reference instead: 0.1 s steps, the "
                              "whole road, a simulated warm-up (ignores step_length_s, reset "
                              "and traffic.window)")

@@ -5,7 +5,7 @@ before the ego enters) is most of a reset's cost. With ``[episode] reset =
 "warm_state"`` each scenario keeps a pool of ``episode.warm_states`` saved SUMO
 states (``simulation.saveState``), each the warm-up run with its own SUMO seed
 (the pool slot). An episode with seed ``s`` starts SUMO with ``--load-state``
-of slot ``s mod pool`` and ``--seed s``: the traffic it starts from is a real
+of the slot ``s`` hashes to and ``--seed s``: the traffic it starts from is a real
 warm-up, and everything after it (arrivals, driver imperfection, the ego's
 lane) follows ``s``, so the same seed gives the same episode and another seed
 another one. (``simulation.loadState`` into a running simulation was not
@@ -78,7 +78,10 @@ class WarmStates:
         self._trusted: dict[int, tuple[int, int]] = {}  # slot → (mtime_ns, size) checked
 
     def slot(self, seed: int) -> int:
-        return int(seed) % self.pool
+        """The pool slot of an episode's seed: seeds are spread by a hash, since
+        batches number them in strides (seed × 1000 + episode)."""
+        digest = hashlib.blake2b(int(seed).to_bytes(8, "little", signed=True), digest_size=8)
+        return int.from_bytes(digest.digest(), "little") % self.pool
 
     def state_path(self, slot: int) -> Path:
         return self.folder / f"slot{slot:04d}.xml"
@@ -135,10 +138,16 @@ class WarmStates:
             self.build(sim, slot)
             sim.start(self.config_for(seed, state))
 
-    def warm(self, sim: Simulation, seeds: list[int]) -> list[Path]:
-        """Make sure the states for ``seeds`` exist; return their files."""
-        slots = sorted({self.slot(s) for s in seeds})
+    def warm(self, sim: Simulation, seeds: list[int] | None = None) -> tuple[int, int]:
+        """Make sure the states for ``seeds`` (default: the whole pool) exist.
+
+        Returns (slots needed, slots built now).
+        """
+        slots = (sorted({self.slot(s) for s in seeds}) if seeds is not None
+                 else list(range(self.pool)))
+        built = 0
         for slot in slots:
             if not self.is_valid(slot):
                 self.build(sim, slot)
-        return [self.state_path(slot) for slot in slots]
+                built += 1
+        return len(slots), built

@@ -191,8 +191,10 @@ class TrafficWindow:
         present = set(on_road)
         ghosts.pos_m += ghosts.speed_mps * dt
         leaving = []
+        waiting = vehicles.waiting() if self._pending else set()
         for vid, (r, pos, speed, lane, factor, type_id) in self._pending.items():
-            if vid not in present:
+            # Neither on the road nor waiting: it entered and left the network already.
+            if vid not in present and vid in waiting:
                 # SUMO found no room: a vehicle took its place (one that came up behind
                 # it in the gap, say). It goes on as a ghost a safe gap further ahead.
                 vehicles.remove(vid)

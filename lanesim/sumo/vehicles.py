@@ -50,6 +50,10 @@ class BackgroundVehicles:
         """Background vehicles on the road now (not those still waiting to enter)."""
         return tuple(v for v in self._api.vehicle.getIDList() if v != self._ego_id)
 
+    def waiting(self) -> set[str]:
+        """Vehicles SUMO was asked to insert that have not entered yet."""
+        return set(self._api.simulation.getPendingVehicles())
+
     def states(self, ids: tuple[str, ...]) -> dict[str, VehicleState]:
         """Edge, lane position, lane index and speed of each of ``ids`` (after the last step)."""
         api = self._api

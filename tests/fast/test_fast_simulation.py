@@ -47,7 +47,7 @@ def test_warm_state_reset_repeats_per_seed_and_differs_across_seeds():
         env.close()
     assert first == again
     assert first != other
-    # Seeds 3 and 5 share the pool's slot 1: the episodes still differ, by SUMO's seed.
+    # Two slots for three seeds: episodes differ by their SUMO seed even on a shared slot.
     assert first["seed"] == 3 and other["seed"] == 5
 
 
@@ -55,7 +55,7 @@ def test_a_state_built_by_one_env_is_loaded_by_the_next():
     env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
     try:
         row = kpi_row(env, 8)
-        state = env._warm_states.state_path(0)
+        state = env._warm_states.state_path(env._warm_states.slot(8))
     finally:
         env.close()
     fresh = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
@@ -72,7 +72,8 @@ def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
     try:
         expected = kpi_row(env, 4)
         warm = env._warm_states
-        state, record = warm.state_path(0), warm.folder / "slot0000.json"
+        slot = warm.slot(4)
+        state, record = warm.state_path(slot), warm.folder / f"slot{slot:04d}.json"
         good = state.read_bytes()
         if damage == "corrupt":
             state.write_bytes(good.replace(b"<vehicle ", b"<vehicle speed=\"x\" ", 3))
