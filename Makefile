@@ -21,6 +21,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
+	$(PY) -m pip install --quiet -e ".[bench]"
 	$(PY) tools/bench_sim.py
 	$(PY) tools/bench_env.py
 	$(PY) tools/bench_batch.py
