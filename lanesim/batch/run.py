@@ -154,8 +154,7 @@ def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = Non
     with contextlib.ExitStack() as held:
         # The folder first, then the lock in it, in every process: two batches started
         # at the same moment cannot both see "no folder yet" and both run.
-        held.enter_context(_new_folder(out))
-        held.enter_context(FolderLock(out))
+        held.enter_context(_locked_folder(out))
         _close_dead_run(out)
         stored = check_folder(spec, force, purpose)
         started = time.perf_counter()
@@ -201,19 +200,21 @@ def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = Non
 
 
 @contextlib.contextmanager
-def _new_folder(out: Path) -> Iterator[None]:
-    """Make ``out`` if needed; if this run made it and fails before writing a manifest,
-    take it away again (it holds only our lock file), so a refused start leaves nothing."""
+def _locked_folder(out: Path) -> Iterator[None]:
+    """Make ``out`` if needed and hold its lock. If this run made the folder and fails
+    before writing a manifest, it takes the folder away again (it holds only our lock
+    file), so a refused start leaves nothing; only the lock holder ever does that."""
     made = not out.exists()
     make_output_folder(out)
-    try:
-        yield
-    except BaseException:
-        if made and not (out / manifest.MANIFEST).exists():
-            (out / FolderLock.NAME).unlink(missing_ok=True)
-            with contextlib.suppress(OSError):
-                out.rmdir()  # only if empty: someone else's files stay
-        raise
+    with FolderLock(out):
+        try:
+            yield
+        except BaseException:
+            if made and not (out / manifest.MANIFEST).exists():
+                (out / FolderLock.NAME).unlink(missing_ok=True)
+                with contextlib.suppress(OSError):
+                    out.rmdir()  # only if empty: someone else's files stay
+            raise
 
 
 def _close_dead_run(out: Path) -> dict | None:

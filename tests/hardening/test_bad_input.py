@@ -226,3 +226,28 @@ def test_train_checks_fit_before_writing(tmp_path, run_cli):
     refused(run_cli("train", scenario(tmp_path, density="nan"), "--steps", "10", "--out", out),
             "finite number")
     assert not out.exists()
+
+
+def test_net_new_removes_its_scratch_folder_when_terminated(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "road"
+    curves = [arg for _ in range(50) for arg in ("--curve-radius-m", "5000")]
+    proc = subprocess.Popen([sys.executable, "-m", "lanesim", "net", "new", "highway",
+                             "--length-m", "100000", "--lanes", "8", *curves, "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(tmp_path.glob(".lanesim-new-*")):  # the build has begun
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["lanesim: interrupted"]
+    assert list(tmp_path.iterdir()) == []  # neither the scratch folder nor a half road
