@@ -231,9 +231,8 @@ def _shape_text(points: Sequence[tuple[float, float]]) -> str:
 
 
 def _write_text(path: Path, text: str) -> Path:
-    path.write_text(f'<?xml version="1.0" encoding="UTF-8"?>\n<!-- lanesim plain XML -->\n{text}',
-                    encoding="utf-8")
-    return path
+    return atomic.write_text(
+        path, f'<?xml version="1.0" encoding="UTF-8"?>\n<!-- lanesim plain XML -->\n{text}')
 
 
 # --------------------------------------------------------------------------- highways
