@@ -49,8 +49,6 @@ RGB = tuple[int, int, int]
 #: Fractional bits of the fixed-point coordinates handed to OpenCV's fill calls.
 _SHIFT = 4
 _ONE = 1 << _SHIFT
-#: (ahead, right) signs of a rectangle's corners, in drawing order.
-_CORNER_SIGNS = ((1, -1), (1, 1), (-1, 1), (-1, -1))
 
 
 def _heavy_vehicle_prefixes() -> dict[str, RGB]:
@@ -175,8 +173,13 @@ class _PolygonSet:
 class BirdsEyeRenderer:
     """Renders ego-centred, heading-up RGB frames of one network (see the module doc)."""
 
-    def __init__(self, network: RoadNetwork, options: RenderOptions | None = None) -> None:
+    def __init__(self, network: RoadNetwork, options: RenderOptions | None = None,
+                 tile_source: BirdsEyeRenderer | None = None) -> None:
         self.network = network
+        # Road tiles drawn by a renderer of a finer, whole-number scale, averaged down.
+        self._tile_source = tile_source
+        self._supersample = 1 if tile_source is None else round(
+            self.options_scale(options, tile_source))
         self.options = options or RenderOptions()
         opt = self.options
         self.size_px = int(opt.size_px)
@@ -195,8 +198,13 @@ class BirdsEyeRenderer:
         self._mosaic_key: tuple[int, int] | None = None
         self._road, self._markings = self._road_polygons()
         self._type_colour: dict[str, RGB] = {}
+        self._ego_quads: dict[tuple[float, float], np.ndarray] = {}
         self._occluder_lines: np.ndarray | None = None
         self.reseed(opt.augment.seed)
+
+    @staticmethod
+    def options_scale(options: RenderOptions | None, finer: BirdsEyeRenderer) -> float:
+        return (options or RenderOptions()).metres_per_pixel / finer.metres_per_pixel
 
     def reseed(self, seed: int) -> None:
         """Restart the per-frame augmentation from ``seed`` (the wear pattern stays)."""
@@ -258,11 +266,12 @@ class BirdsEyeRenderer:
         ppm, half = 1.0 / self.metres_per_pixel, size / 2
         gx0 = cx * ppm - half * cos + half * sin
         gy0 = -cy * ppm - half * sin - half * cos
-        corners_u = np.array([-1.0, size, -1.0, size])
-        corners_v = np.array([-1.0, -1.0, size, size])
-        gx = gx0 + corners_u * cos - corners_v * sin
-        gy = gy0 + corners_u * sin + corners_v * cos
-        key = (math.floor(gx.min() / self.tile_px), math.floor(gy.min() / self.tile_px))
+        # The view's corners (one pixel of margin) in global raster pixels: plain
+        # floats, since numpy's per-call cost is most of a small frame's budget.
+        corners = ((-1.0, -1.0), (size, -1.0), (-1.0, size), (size, size))
+        gx_min = min(gx0 + u * cos - v * sin for u, v in corners)
+        gy_min = min(gy0 + u * sin + v * cos for u, v in corners)
+        key = (math.floor(gx_min / self.tile_px), math.floor(gy_min / self.tile_px))
         mosaic = self._mosaic_at(key)
         ox, oy = key[0] * self.tile_px, key[1] * self.tile_px
         to_mosaic = np.array([[cos, -sin, gx0 - ox], [sin, cos, gy0 - oy]])
@@ -294,22 +303,22 @@ class BirdsEyeRenderer:
     def _draw_vehicles(self, frame: np.ndarray, nb: Neighbours, cx: float, cy: float,
                        heading: float) -> None:
         ppm = 1.0 / self.metres_per_pixel
-        angle = np.radians(np.asarray(nb.angle_deg, dtype=float))
-        half_len_px = np.asarray(nb.length_m, dtype=float) * (ppm / 2)
-        half_wid_px = np.asarray(nb.width_m, dtype=float) * (ppm / 2)
         # Everything in frame pixels: the vehicle's heading relative to the ego's
         # gives its axes there (ahead = (sin, -cos), right = (cos, sin), v down).
-        rel = angle - heading
+        rel = np.radians(nb.angle_deg) - heading
         sin_rel, cos_rel = np.sin(rel), np.cos(rel)
-        front_px = self._to_pixel(np.asarray(nb.front_xy_m, dtype=float), cx, cy, heading)
-        quads = np.empty((len(angle), 4, 2))
+        half_len_px = nb.length_m * (ppm / 2)
+        half_wid_px = nb.width_m * (ppm / 2)
+        front_px = self._to_pixel(nb.front_xy_m, cx, cy, heading)
         ahead_u, ahead_v = sin_rel * half_len_px, -cos_rel * half_len_px
         right_u, right_v = cos_rel * half_wid_px, sin_rel * half_wid_px
-        centre_u = front_px[:, 0] - ahead_u
-        centre_v = front_px[:, 1] - ahead_v
-        for k, (sa, sr) in enumerate(_CORNER_SIGNS):
-            quads[:, k, 0] = centre_u + sa * ahead_u + sr * right_u
-            quads[:, k, 1] = centre_v + sa * ahead_v + sr * right_v
+        # Corners in drawing order: front-left, front-right, back-right, back-left
+        # (the front point is the centre + ahead).
+        fu, fv = front_px[:, 0], front_px[:, 1]
+        bu, bv = fu - 2 * ahead_u, fv - 2 * ahead_v
+        quads = np.stack([np.stack([fu - right_u, fu + right_u, bu + right_u, bu - right_u], 1),
+                          np.stack([fv - right_v, fv + right_v, bv + right_v, bv - right_v], 1)],
+                         2)
         fixed = np.rint(quads * _ONE).astype(np.int32)
         colour_of = self._colour_of
         for quad, type_id in zip(fixed, nb.type_ids, strict=True):
@@ -319,13 +328,16 @@ class BirdsEyeRenderer:
 
     def _draw_ego(self, frame: np.ndarray, ego: EgoState) -> None:
         # Heading up and centred by definition: an upright rectangle around (W/2, H/2).
-        half = self.size_px / 2
-        hl = ego.length_m / 2 / self.metres_per_pixel
-        hw = ego.width_m / 2 / self.metres_per_pixel
-        quad = np.array([[half - hw, half - hl], [half + hw, half - hl],
-                         [half + hw, half + hl], [half - hw, half + hl]])
-        cv2.fillConvexPoly(frame, np.rint(quad * _ONE).astype(np.int32),
-                           self.options.ego_rgb, cv2.LINE_AA, _SHIFT)
+        quad = self._ego_quads.get((ego.length_m, ego.width_m))
+        if quad is None:
+            half = self.size_px / 2
+            hl = ego.length_m / 2 / self.metres_per_pixel
+            hw = ego.width_m / 2 / self.metres_per_pixel
+            corners = np.array([[half - hw, half - hl], [half + hw, half - hl],
+                                [half + hw, half + hl], [half - hw, half + hl]])
+            quad = self._ego_quads[ego.length_m, ego.width_m] = np.rint(
+                corners * _ONE).astype(np.int32)
+        cv2.fillConvexPoly(frame, quad, self.options.ego_rgb, cv2.LINE_AA, _SHIFT)
 
     def _colour_of(self, type_id: str) -> RGB:
         colour = self._type_colour.get(type_id)
@@ -389,12 +401,28 @@ class BirdsEyeRenderer:
 
     def _rasterise_tile(self, ti: int, tj: int) -> np.ndarray:
         t = self.tile_px
-        ox, oy = ti * t, tj * t
+        if self._tile_source is None:
+            return self._rasterise(ti * t, tj * t, t, self._blank)
+        # Drawn at the source's finer scale and averaged down, so that thin markings
+        # look as they do in the full frame averaged down (drawn directly at this
+        # scale, anti-aliasing would widen them to a whole pixel).
+        k = self._supersample
+        fine = self._tile_source._rasterise(ti * t * k, tj * t * k, t * k, None)
+        if fine is None:
+            return self._blank
+        return cv2.resize(fine, (t, t), interpolation=cv2.INTER_AREA)
+
+    def _rasterise(self, ox: int, oy: int, t: int, blank: np.ndarray | None) -> np.ndarray | None:
+        """The road layer of the square of side ``t`` at global raster pixel (ox, oy);
+        ``blank`` (or None) where no road touches it."""
         box = (ox - 2, oy - 2, ox + t + 2, oy + t + 2)
         road, marks = self._road.within(*box), self._markings.within(*box)
         if len(road) == 0 and len(marks) == 0:
-            return self._blank
-        tile = self._blank.copy()  # a plain memory copy: far quicker than filling RGB
+            return blank
+        # A plain memory copy: far quicker than filling RGB.
+        tile = blank.copy() if blank is not None else np.empty((t, t, 3), np.uint8)
+        if blank is None:
+            tile[:] = self.options.background_rgb
         origin = np.array([ox, oy], dtype=float)
         # One fill call per polygon: lanes overlap at junctions, and a single call
         # over several polygons fills even-odd, leaving holes where they overlap.
@@ -402,10 +430,10 @@ class BirdsEyeRenderer:
             pts = np.rint((self._road.polygons[i] - origin) * _ONE).astype(np.int32)
             cv2.fillPoly(tile, [pts], self.options.road_rgb, cv2.LINE_8, _SHIFT)
         if len(marks):
-            self._paint(tile, marks, origin)
+            self._paint(tile, marks, origin, t)
         return tile
 
-    def _paint(self, tile: np.ndarray, marks: np.ndarray, origin: np.ndarray) -> None:
+    def _paint(self, tile: np.ndarray, marks: np.ndarray, origin: np.ndarray, t: int) -> None:
         """Lay the markings on a tile through a coverage mask, at sub-pixel accuracy.
 
         OpenCV's anti-aliased fill is exact across columns but snaps an edge that
@@ -413,7 +441,7 @@ class BirdsEyeRenderer:
         to half a pixel off. Polygons wider than tall are therefore filled in a
         transposed mask, where their long edges run down the columns.
         """
-        markings, t = self._markings, self.tile_px
+        markings = self._markings
         # Only the window the markings cover: a road crosses a tile as a narrow band.
         box = markings.boxes[marks]
         x0, y0 = (max(int(math.floor(v)) - 2, 0) for v in box[:, :2].min(axis=0) - origin)
@@ -448,9 +476,14 @@ def observation_renderer(network: RoadNetwork, full: RenderOptions,
     observation costs a small warp instead of a full frame and a downsampling.
     """
     scale = full.size_px / size_px
-    return BirdsEyeRenderer(network, dataclasses.replace(
-        full, size_px=size_px, metres_per_pixel=full.metres_per_pixel * scale,
-        marking_width_px=full.marking_width_px / scale))
+    small = dataclasses.replace(full, size_px=size_px,
+                                metres_per_pixel=full.metres_per_pixel * scale,
+                                marking_width_px=full.marking_width_px / scale)
+    if scale != round(scale) or scale < 2:
+        return BirdsEyeRenderer(network, small)
+    # The road comes from tiles of the full scale averaged down (made once, cached);
+    # the vehicles are drawn at the small scale.
+    return BirdsEyeRenderer(network, small, tile_source=BirdsEyeRenderer(network, full))
 
 
 def gray(frame_rgb: np.ndarray) -> np.ndarray:
