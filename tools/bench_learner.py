@@ -65,6 +65,8 @@ def filled_memory(signature: dict, transitions: int, rng: np.random.Generator) -
 
 def tensors(obs: dict[str, np.ndarray], scale_once: bool, channels_last: bool) -> dict:
     out = {k: torch.as_tensor(v) for k, v in obs.items()}
+    if "image" in out and not channels_last:  # the frame-first batches of before
+        out["image"] = out["image"].contiguous()
     if "image" in out and scale_once:  # else the network scales uint8 in every forward
         out["image"] = out["image"].float().mul_(1 / 255)
         if channels_last:
