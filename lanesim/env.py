@@ -51,7 +51,10 @@ episode's KPI row (:mod:`lanesim.kpi`).
 
 **Arguments** — ``scenario`` (bundled name, file path or :class:`Scenario`),
 ``render_mode`` (``None`` or ``"rgb_array"``: the full-resolution RGB frame),
-``backend`` (``"libsumo"`` or ``"traci"``), ``gui`` (sumo-gui, TraCI only),
+``backend`` (``"auto"``, the default: libsumo for the first env of a process,
+TraCI with one warning for any further env open at the same time, so an
+evaluation env or ``check_env``'s render check works beside a training env;
+or ``"libsumo"`` / ``"traci"`` explicitly), ``gui`` (sumo-gui, TraCI only),
 ``ego_driver`` (``"agent"``; ``"sumo"``: SUMO's Krauss + LC2013 drive the ego and
 actions are ignored; ``"sumo_keep_lane"``: SUMO's speed control, no
 discretionary lane changes), ``overrides`` (``{section: {key: value}}`` merged
@@ -110,7 +113,7 @@ class HighwayEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, scenario: str | Path | Scenario = "highway3/dense",
-                 render_mode: str | None = None, backend: str = "libsumo",
+                 render_mode: str | None = None, backend: str = "auto",
                  gui: bool = False, ego_driver: str = "agent",
                  overrides: dict | None = None,
                  render_options: RenderOptions | None = None) -> None:

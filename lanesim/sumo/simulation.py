@@ -5,17 +5,24 @@ options, reloads it for each new episode (``load``, about 10 ms, instead of a
 restart), inserts and commands the ego, and after every decision hands back a
 :class:`Snapshot` of the ego and its neighbourhood read from subscriptions
 (one context subscription for the neighbours, one variable subscription for the
-ego) rather than per-vehicle getters. libsumo (in-process) is the default
-backend; TraCI (a socket to a SUMO process) is chosen by argument, for
-``sumo-gui``. libsumo allows one simulation per process (sumo#7694), so a
-second concurrent libsumo start raises a clear error; run parallel simulations
-in separate processes.
+ego) rather than per-vehicle getters.
+
+Backends: ``libsumo`` runs SUMO in this process (fastest); ``traci`` talks to
+a SUMO (or sumo-gui) process over a socket. libsumo allows one simulation per
+process (sumo#7694), so the default, ``auto``, takes libsumo when it is free
+and TraCI when another simulation of this process holds it (one
+:class:`SecondSimulationWarning`): an evaluation env beside a training env,
+``check_env``'s render check and notebooks just work. The choice is made at
+each cold start, so closing the libsumo simulation frees libsumo for the next
+one. An explicit ``libsumo`` start while libsumo is taken is an error. Fast
+parallel simulations belong in separate processes.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -25,7 +32,8 @@ import numpy as np
 from lanesim.errors import LanesimError, SumoError
 from lanesim.sumo.binaries import binary
 
-Backend = Literal["libsumo", "traci"]
+Backend = Literal["auto", "libsumo", "traci"]
+BACKENDS: tuple[str, ...] = ("auto", "libsumo", "traci")
 SafetyMode = Literal["sumo", "none"]
 
 # TraCI variable ids (traci.constants); spelled out so that reading the
@@ -54,6 +62,17 @@ _LANE_CHANGE_MODE = {"sumo": 513, "none": 1}
 _SUMO_DRIVER_LANE_CHANGE_MODE = {"sumo_driver": 1621, "sumo_keep_lane": 1}
 
 _labels = itertools.count()
+
+
+class SecondSimulationWarning(UserWarning):
+    """``backend="auto"`` found libsumo taken in this process and fell back to TraCI."""
+
+
+def libsumo_in_use() -> bool:
+    """Whether a libsumo simulation is loaded in this process (SUMO's own record)."""
+    import libsumo
+
+    return bool(libsumo.simulation.isLoaded())
 
 
 def sumo_version() -> str:
@@ -175,16 +194,20 @@ class Simulation:
     """Owns one SUMO run; start with :meth:`start`, reset with :meth:`start` again.
 
     ``backend="libsumo"`` runs SUMO in this process; ``backend="traci"`` talks
-    to a SUMO (or, with ``gui=True``, sumo-gui) process over a socket.
+    to a SUMO (or, with ``gui=True``, sumo-gui) process over a socket;
+    ``backend="auto"`` (the default) picks libsumo when no other simulation of
+    this process holds it, else TraCI. :attr:`backend` is the one in use while
+    running (the requested one before the first start).
     """
 
-    def __init__(self, backend: Backend = "libsumo", gui: bool = False) -> None:
-        if backend not in ("libsumo", "traci"):
+    def __init__(self, backend: Backend = "auto", gui: bool = False) -> None:
+        if backend not in BACKENDS:
             raise LanesimError("backend", f"unknown SUMO backend {backend!r}",
-                               "use 'libsumo' or 'traci'")
+                               f"use one of {', '.join(map(repr, BACKENDS))}")
         if gui and backend == "libsumo":
             raise LanesimError("backend", "sumo-gui needs the TraCI backend",
-                               "pass backend='traci' with gui=True")
+                               "pass backend='traci' (or 'auto') with gui=True")
+        self.requested_backend = backend
         self.backend = backend
         self.gui = gui
         self._api = None  # libsumo module or a traci connection
@@ -209,6 +232,7 @@ class Simulation:
                 raise
             self.config = config
             return
+        self.backend = self._choose_backend()
         if self.backend == "libsumo":
             import libsumo
 
@@ -225,21 +249,34 @@ class Simulation:
                 raise
             self._api = libsumo
         else:
-            import traci
-
             label = f"lanesim-{next(_labels)}"
             cmd = [binary("sumo-gui" if self.gui else "sumo"), *config.args()]
             if self.gui:
                 cmd += ["--start", "true", "--quit-on-end", "true"]
-            self._guard(lambda: traci.start(cmd, label=label), "starting SUMO")
-            self._api = traci.getConnection(label)
+            self._api = self._guard(lambda: _connect_traci(cmd, label), "starting SUMO")
             self._traci_label = label
         self.config = config
 
+    def _choose_backend(self) -> str:
+        if self.requested_backend != "auto":
+            return self.requested_backend
+        if self.gui:
+            return "traci"
+        if not libsumo_in_use():
+            return "libsumo"
+        # The message is constant and raised from here, so Python shows it once per process.
+        warnings.warn(
+            "libsumo is already running a simulation in this process (one per process, "
+            "sumo#7694): further simulations use TraCI (a SUMO process over a socket, "
+            "slower, same results); close the first one to free libsumo",
+            SecondSimulationWarning, stacklevel=1)
+        return "traci"
+
     def close(self) -> None:
-        """Close SUMO; calling it again, or before start, does nothing."""
+        """Close SUMO (freeing libsumo); calling it again, or before start, does nothing."""
         api, self._api = self._api, None
         self._ego_id = None
+        self.backend = self.requested_backend  # an "auto" restart chooses again
         if api is not None:
             _close_quietly(api)
 
@@ -390,6 +427,36 @@ class Simulation:
         context = api.vehicle.getContextSubscriptionResults(ego_id) or {}
         context.pop(ego_id, None)
         return Snapshot(time_s, ego, _neighbours(context), collisions, teleported, arrived)
+
+
+def _connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
+    """Start a SUMO process and connect to it.
+
+    traci.start polls the port once a second and prints each retry on stdout;
+    polling briefly and quietly here makes a TraCI start ~1 s faster.
+    """
+    import subprocess
+    import time
+
+    import traci
+    from sumolib.miscutils import getFreeSocketPort
+
+    port = getFreeSocketPort()
+    process = subprocess.Popen([*cmd, "--remote-port", str(port)],
+                               stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return traci.connect(port, numRetries=0, proc=process, label=label)
+        except traci.TraCIException:  # SUMO exited (bad input): its message is on stderr
+            raise
+        except traci.FatalTraCIError:
+            if process.poll() is not None:
+                raise traci.TraCIException("SUMO exited before TraCI could connect") from None
+            if time.monotonic() > deadline:
+                process.kill()
+                raise
+            time.sleep(0.02)
 
 
 def _close_quietly(api) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from lanesim.errors import LanesimError, SumoError
-from lanesim.sumo import Simulation, SumoConfig, sumo_version
+from lanesim.sumo import SecondSimulationWarning, Simulation, SumoConfig, sumo_version
 
 
 def route_file(folder: Path, vehicles: str) -> Path:
@@ -100,7 +100,32 @@ def test_forced_rear_end(sim, straight_net, tmp_path, safety, expect_collision):
 def test_one_libsumo_simulation_per_process(sim, straight_net, tmp_path):
     sim.start(config(straight_net, route_file(tmp_path, "")))
     with pytest.raises(LanesimError, match="one simulation per process"):
-        Simulation().start(config(straight_net, route_file(tmp_path, "")))
+        Simulation(backend="libsumo").start(config(straight_net, route_file(tmp_path, "")))
+
+
+def test_auto_backend_takes_libsumo_then_traci_and_closing_frees_libsumo(straight_net,
+                                                                         tmp_path):
+    routes = route_file(tmp_path, '<flow id="f" route="r" begin="0" end="100" period="3"/>')
+    first, second, third = Simulation(), Simulation(), Simulation()
+    try:
+        first.start(config(straight_net, routes, seed=7))
+        assert first.backend == "libsumo"
+        with pytest.warns(SecondSimulationWarning, match="TraCI"):
+            second.start(config(straight_net, routes, seed=7))
+        assert second.backend == "traci"
+        # Both run side by side, each its own traffic, and give the same state.
+        first.advance(100)
+        second.advance(100)
+        assert first.time_s == second.time_s == pytest.approx(10.0)
+        assert first.api.vehicle.getIDList() == second.api.vehicle.getIDList()
+        second.start(config(straight_net, routes, seed=8))  # a reset keeps TraCI
+        assert second.backend == "traci"
+        first.close()
+        third.start(config(straight_net, routes))
+        assert third.backend == "libsumo"  # the closed one freed libsumo
+    finally:
+        for s in (first, second, third):
+            s.close()
 
 
 def test_sumo_errors_carry_sumos_message(sim, tmp_path, straight_net):
