@@ -9,7 +9,8 @@ Read top to bottom, in the manner of CleanRL's ``dqn.py``:
    (optionally dueling); ``compact``: a small CPU-friendly version of the same
    shape, in numbered revisions (``net_version``) so older checkpoints keep
    their network. Either works with image-only, sensor-only or both inputs (the ego
-   vector is always appended when the env provides it).
+   vector is always appended when the env provides it); ``obs="kinematics"`` puts
+   an MLP on highway-env's kinematics table instead.
 3. :class:`ReplayMemory` — stores each frame once (uint8: images as they are,
    sensor rays quantised to 1/255 of the range) per env stream and rebuilds the
    stacks when sampling; an episode's first frame is repeated before its start,
@@ -60,7 +61,7 @@ from agents.checkpoint import (  # noqa: F401
 from lanesim.atomic import atomic_open, atomic_path, write_text
 from lanesim.errors import LanesimError
 
-OBS_KINDS = ("image", "sensor", "both")
+OBS_KINDS = ("image", "sensor", "both", "kinematics")
 COMPACT_VERSIONS = (1, 2)
 CPU = torch.device("cpu")
 
@@ -75,7 +76,8 @@ class DQNConfig:
     scenario: str = "highway3/dense"
     """scenario the agent trains on (bundled name or TOML path)"""
     obs: str = "both"
-    """inputs: 'image', 'sensor' or 'both' (plus the ego vector)"""
+    """inputs: 'image', 'sensor' or 'both' (plus the ego vector), or 'kinematics'
+    (highway-env's table of the nearest vehicles, through an MLP, plus the ego vector)"""
     arch: str = "compact"
     """network: 'seed' (Nature-DQN conv + LSTM 512) or 'compact' (CPU-friendly)"""
     dueling: bool = False
@@ -168,7 +170,8 @@ def linear_epsilon(cfg: DQNConfig, step: int) -> float:
 def scenario_overrides(cfg: DQNConfig) -> dict:
     """The env settings a config needs: which observation parts, which safety mode."""
     return {"observation": {"image": cfg.obs in ("image", "both"),
-                            "sensor": cfg.obs in ("sensor", "both"), "ego": True},
+                            "sensor": cfg.obs in ("sensor", "both"), "ego": True,
+                            "kinematics": cfg.obs == "kinematics"},
             "ego": {"safety": cfg.safety}}
 
 
@@ -221,6 +224,13 @@ class QNetwork(nn.Module):
                 self.sensor_mlp = nn.Sequential(nn.Flatten(), nn.Linear(stack * rays,
                                                                         sensor_width), nn.ReLU())
                 width += sensor_width
+        self.kinematics_mlp: nn.Module | None = None
+        if "kinematics" in signature:  # highway-env's (vehicles, features) table
+            vehicles, features = signature["kinematics"][0]
+            kinematics_width = 128 if lean else 256
+            self.kinematics_mlp = nn.Sequential(
+                nn.Flatten(), nn.Linear(vehicles * features, kinematics_width), nn.ReLU())
+            width += kinematics_width
         if "ego" in signature:
             width += signature["ego"][0][0]
         hidden = 512 if arch == "seed" else 128 if lean else 256
@@ -245,6 +255,8 @@ class QNetwork(nn.Module):
             features.append(h[-1])
         elif self.sensor_mlp is not None:
             features.append(self.sensor_mlp(obs["sensor"].float()))
+        if self.kinematics_mlp is not None:
+            features.append(self.kinematics_mlp(obs["kinematics"].float()))
         if "ego" in obs and "ego" in self.keys:
             features.append(obs["ego"].float())
         z = self.body(torch.cat(features, dim=1))
@@ -280,6 +292,8 @@ class ReplayMemory:
                                              np.uint8)
         self.ego = (np.zeros((streams, self.size, signature["ego"][0][0]), np.float32)
                     if "ego" in signature else None)
+        self.kinematics = (np.zeros((streams, self.size, *signature["kinematics"][0]),
+                                    np.float32) if "kinematics" in signature else None)
         self.first = np.zeros((streams, self.size), bool)
         self.has_transition = np.zeros((streams, self.size), bool)
         self.action = np.zeros((streams, self.size), np.int64)
@@ -295,6 +309,8 @@ class ReplayMemory:
                   self.reward, self.terminated, self.written]
         if self.ego is not None:
             arrays.append(self.ego)
+        if self.kinematics is not None:
+            arrays.append(self.kinematics)
         return sum(a.nbytes for a in arrays) / (self.streams * self.size)
 
     def add_observation(self, stream: int, obs: dict[str, np.ndarray], first: bool) -> None:
@@ -306,6 +322,8 @@ class ReplayMemory:
             self.frames["sensor"][stream, i] = np.rint(obs["sensor"][-1] * 255)
         if self.ego is not None:
             self.ego[stream, i] = obs["ego"]
+        if self.kinematics is not None:
+            self.kinematics[stream, i] = obs["kinematics"]
         self.first[stream, i] = first
         self.has_transition[stream, i] = False
         self.written[stream, i] = True
@@ -360,6 +378,8 @@ class ReplayMemory:
             obs["sensor"] = self._stacked("sensor", stream, index).astype(np.float32) / 255.0
         if self.ego is not None:
             obs["ego"] = self.ego[stream, index]
+        if self.kinematics is not None:
+            obs["kinematics"] = self.kinematics[stream, index]
         return obs
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:

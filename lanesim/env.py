@@ -26,7 +26,11 @@ hold), so collisions happen and end the episode.
 
 **Observation space** — a ``Dict`` of the parts ``[observation]`` enables
 (see :mod:`lanesim.observations` for the table): ``image`` uint8 ``(stack, H,
-W)``, ``sensor`` float32 ``(stack, 360)``, ``ego`` float32 vector.
+W)``, ``sensor`` float32 ``(stack, 360)``, ``ego`` float32 vector; and
+highway-env's types with its meaning and normalisation
+(:mod:`lanesim.highway_observations`): ``kinematics`` float32 ``(N, F)``,
+``occupancy_grid`` float32 ``(F, nx, ny)``, ``time_to_collision`` float32
+``(3, 3, horizon ÷ decision interval)``.
 
 **Lane detection** — with ``[observation] lane_detection = true`` the
 bird's-eye detector (:mod:`lanesim.lanes`) runs on every decision's
@@ -83,6 +87,7 @@ from gymnasium import spaces
 import lanesim
 from lanesim.actions import LANE_DIRECTION, Action, action_mask
 from lanesim.errors import LanesimError
+from lanesim.highway_observations import RoadFrame, highway_parts
 from lanesim.kpi import KpiTracker
 from lanesim.lanes.monitor import LaneMonitor
 from lanesim.network import RoadNetwork
@@ -146,10 +151,13 @@ class HighwayEnv(gym.Env):
                              else None)
         self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
                                 network=self.network)
-        self._parts = build_parts(obs, self._observation_image, self.sensor)
+        self.road_frame = RoadFrame(self.network, self.route)
+        self._parts = build_parts(obs, self._observation_image, self.sensor) + highway_parts(
+            obs, self.road_frame, sc.episode.decision_interval_s, sc.ego.speed_step_mps)
         if not self._parts:
             raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
-                               "set at least one of image, sensor, ego to true")
+                               "set at least one of image, sensor, ego, kinematics, "
+                               "occupancy_grid, time_to_collision to true")
         self.observation_space = spaces.Dict({p.key: p.space() for p in self._parts})
         self.action_space = spaces.Discrete(len(Action))
         self._lane_width_m = {lane.id: lane.width_m for e in self.network.edges.values()
@@ -160,7 +168,7 @@ class HighwayEnv(gym.Env):
         self._route_file: Path | None = None
         self._warm_states: WarmStates | None = None
         self._window = (TrafficWindow(self.network, RouteCoordinates(self.network, self.route),
-                                      sc.window, keep_out_m=obs.sensor_range_m + 20.0)
+                                      sc.window, keep_out_m=obs.reach_m + 20.0)
                         if sc.window is not None else None)
         self._snap: Snapshot | None = None
         self._ego: EgoState | None = None
@@ -194,7 +202,7 @@ class HighwayEnv(gym.Env):
                                    f"{first_edge.lane_count} lanes", "use a smaller index")
         depart = min(sc.ego.depart_pos_m, first_edge.length_m - 1.0)
         snap = self._sim.add_ego(EGO_ID, self.route, EGO_TYPE_ID, lane, depart,
-                                 context_range_m=max(sc.observation.sensor_range_m, 100.0))
+                                 context_range_m=max(sc.observation.reach_m, 100.0))
         if self.ego_driver == "agent":
             self._sim.set_control(sc.ego.safety)
         elif self.ego_driver == "sumo":

@@ -12,6 +12,7 @@ the file, the key and what is allowed.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -24,6 +25,11 @@ from lanesim.errors import LanesimError
 REFERENCE_STEP_S = 0.1
 #: How far beyond the sensor's range a traffic window's edges must lie at least.
 WINDOW_MARGIN_M = 100.0
+#: highway-env's kinematics columns lanesim computes, and its default selection.
+KINEMATICS_FEATURES = ("presence", "x", "y", "vx", "vy", "heading", "cos_h", "sin_h")
+KINEMATICS_DEFAULT = ("presence", "x", "y", "vx", "vy", "cos_h", "sin_h")
+#: highway-env's occupancy-grid layers (all of them by default, as there).
+GRID_FEATURES = ("presence", "vx", "vy", "on_road")
 
 
 @dataclass(frozen=True)
@@ -149,6 +155,39 @@ class ObservationConfig:
                                    max=500.0)
     sensor_road_edges: bool = option(False, doc="rays also stop at the road's outer edges")
     lane_detection: bool = option(False, doc="run lane detection each decision")
+    # highway-env's observation types (lanesim.highway_observations), same meaning and
+    # normalisation; x is along the road at the ego, y to its right.
+    kinematics: bool = option(False, doc="highway-env Kinematics: the ego and its nearest "
+                              "vehicles × features, (vehicles_count, features) float32")
+    vehicles_count: int = option(15, doc="kinematics rows (the ego first)", min=1, max=100)
+    features: tuple[str, ...] = option(KINEMATICS_DEFAULT, doc="kinematics columns, any of "
+                                       + ", ".join(KINEMATICS_FEATURES))
+    see_behind: bool = option(False, doc="kinematics also lists vehicles more than two ego "
+                              "lengths behind (highway-env's default: no)")
+    perception_distance_m: float = option(200.0, doc="how far kinematics and "
+                                          "time_to_collision see; x is ÷ this", min=1.0,
+                                          max=500.0)
+    occupancy_grid: bool = option(False, doc="highway-env OccupancyGrid: grid_features × "
+                                  "cells around the ego, float32")
+    grid_size_m: tuple[float, ...] = option((-27.5, 27.5, -27.5, 27.5), doc="grid extent "
+                                            "[x_min, x_max, y_min, y_max] around the ego")
+    grid_step_m: tuple[float, ...] = option((5.0, 5.0), doc="cell size [x, y]")
+    grid_features: tuple[str, ...] = option(GRID_FEATURES, doc="grid layers, any of "
+                                            + ", ".join(GRID_FEATURES))
+    time_to_collision: bool = option(False, doc="highway-env TimeToCollision: (3 speeds, 3 "
+                                     "lanes, horizon ÷ decision interval) in [0, 1]")
+    ttc_horizon_s: float = option(10.0, doc="time_to_collision horizon", min=0.5, max=60.0)
+
+    @property
+    def reach_m(self) -> float:
+        """How far around the ego the enabled parts look (subscription, window keep-out)."""
+        reach = self.sensor_range_m
+        if self.kinematics or self.time_to_collision:
+            reach = max(reach, self.perception_distance_m)
+        if self.occupancy_grid:
+            x0, x1, y0, y1 = self.grid_size_m
+            reach = max(reach, math.hypot(max(-x0, x1), max(-y0, y1)) + 10.0)
+        return reach
 
 
 @dataclass(frozen=True)
@@ -292,13 +331,31 @@ def from_table(table: dict, name: str, source: Path | None, base_dir: Path) -> S
     if (window.behind_m > 0) != (window.ahead_m > 0):
         raise LanesimError(where, "traffic.window needs both behind_m and ahead_m",
                            "give both (e.g. { behind_m = 300, ahead_m = 600 }) or neither")
-    reach_m = sections["observation"].sensor_range_m + WINDOW_MARGIN_M
+    _check_observation(sections["observation"], where)
+    reach_m = sections["observation"].reach_m + WINDOW_MARGIN_M
     if window.enabled and min(window.behind_m, window.ahead_m) < reach_m:
         raise LanesimError(where, f"traffic.window sides must be at least {reach_m:g} m",
                            "vehicles enter at the window's edges: keep them out of sensor "
                            f"range ({WINDOW_MARGIN_M:g} m beyond observation.sensor_range_m)")
     network_file = _network_file(sections["network"], where, base_dir)
     return Scenario(name=name, source=source, network_file=network_file, **sections)
+
+
+def _check_observation(obs: ObservationConfig, where: str) -> None:
+    for key, allowed in (("features", KINEMATICS_FEATURES), ("grid_features", GRID_FEATURES)):
+        value = getattr(obs, key)
+        bad = [f for f in value if f not in allowed] or ([] if value else ["(none)"])
+        if bad or len(set(value)) != len(value):
+            raise LanesimError(where, f"observation.{key} = {list(value)!r} is not allowed",
+                               f"give distinct names from {', '.join(allowed)}")
+    x0, x1, y0, y1 = (*obs.grid_size_m, 0, 0, 0, 0)[:4]
+    if len(obs.grid_size_m) != 4 or x0 >= x1 or y0 >= y1:
+        raise LanesimError(where, f"observation.grid_size_m = {list(obs.grid_size_m)!r} is not "
+                           "allowed", "give [x_min, x_max, y_min, y_max] with min < max")
+    steps = obs.grid_step_m
+    if len(steps) != 2 or min(steps) <= 0 or x1 - x0 < steps[0] or y1 - y0 < steps[1]:
+        raise LanesimError(where, f"observation.grid_step_m = {list(steps)!r} is not allowed",
+                           "give [x, y] cell sizes > 0 and no larger than the grid")
 
 
 def _network_file(network: NetworkConfig, where: str, base_dir: Path) -> Path:

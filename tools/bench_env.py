@@ -47,7 +47,11 @@ from lanesim.window import TrafficWindow
 SCENARIO = "highway3/dense"
 REFERENCE = {"episode": {"reference": True}}
 PARTS = {"image+sensor": {"image": True, "sensor": True, "ego": True},
-         "sensor only": {"image": False, "sensor": True, "ego": True}}
+         "sensor only": {"image": False, "sensor": True, "ego": True},
+         # highway-env's observation types, each alone with the ego vector
+         "kinematics": {"image": False, "sensor": False, "ego": True, "kinematics": True},
+         "occ. grid": {"image": False, "sensor": False, "ego": True, "occupancy_grid": True},
+         "ttc": {"image": False, "sensor": False, "ego": True, "time_to_collision": True}}
 WINDOW = {"behind_m": 300.0, "ahead_m": 600.0}
 
 
