@@ -88,6 +88,7 @@ import lanesim
 from lanesim.actions import LANE_DIRECTION, Action, action_mask
 from lanesim.errors import LanesimError
 from lanesim.highway_observations import RoadFrame, highway_parts
+from lanesim.hud import HudState, draw_hud
 from lanesim.kpi import KpiTracker
 from lanesim.lanes.monitor import LaneMonitor
 from lanesim.network import RoadNetwork
@@ -226,6 +227,7 @@ class HighwayEnv(gym.Env):
         self.kpi = KpiTracker(self.network, self.route)
         self.kpi.start(snap)
         self._steps = 0
+        self._last_action, self._last_reward = "-", 0.0
         self._return = 0.0
         self._term_sums = dict.fromkeys(TERMS, 0.0)
         self._done = False
@@ -285,6 +287,7 @@ class HighwayEnv(gym.Env):
         terms = reward_terms(sc.reward, outcome)
         reward = float(sum(terms.values()))
         self._return += reward
+        self._last_action, self._last_reward = action.name, reward
         for k, v in terms.items():
             self._term_sums[k] += v
 
@@ -409,10 +412,32 @@ class HighwayEnv(gym.Env):
         return row
 
     def video_frame(self) -> np.ndarray:
-        """The frame for people: with the lane-detection overlay when detection is on."""
-        if self.lane_monitor is None or self.lane_monitor.detection is None:
-            return self.frame()
-        return self.lane_monitor.overlay(self.frame())
+        """The frame for people: in ``render_options.view`` (``road_up`` by default), with
+        the lane-detection overlay when detection is on and the HUD unless turned off."""
+        options, ego = self.renderer.options, self._ego
+        view_deg = None if options.view == "heading_up" else self.road_frame.heading_deg(ego)
+        frame = (self.frame() if view_deg is None
+                 else self.renderer.render(ego, self._snap.neighbours, view_deg))
+        monitor = self.lane_monitor
+        if monitor is not None and monitor.detection is not None:
+            def remap(px):  # detection ran on the heading-up frame
+                return self.renderer.world_to_pixel(self.renderer.pixel_to_world(px, ego), ego,
+                                                    view_deg)
+            frame = monitor.overlay(frame, None if view_deg is None else remap,
+                                    caption=not options.hud)  # the HUD has its figures
+        if not options.hud:
+            return frame
+        lanes, width_m = max(self._lane_count, 1), self._lane_width_m.get(ego.lane_id, 3.2)
+        ppm, half = 1.0 / self.renderer.metres_per_pixel, self.renderer.size_px / 2
+        left_m = ego.lateral_offset_m - (lanes - 1 - ego.lane_index + 0.5) * width_m
+        right_m = ego.lateral_offset_m + (ego.lane_index + 0.5) * width_m
+        hud = HudState(
+            speed_mps=ego.speed_mps, target_speed_mps=self.target_speed_mps,
+            lane_index=ego.lane_index, lane_count=lanes, action=self._last_action,
+            step=self._steps, time_s=self._snap.time_s - self.kpi.start_time_s,
+            reward=self._last_reward, episode_return=self._return,
+            detection=monitor.summary_line() if monitor is not None else None)
+        return draw_hud(frame, hud, (half + left_m * ppm, half + right_m * ppm))
 
     def render(self):
         if self.render_mode != "rgb_array" or self._snap is None:

@@ -45,6 +45,8 @@ if TYPE_CHECKING:  # type hints only: the renderer never imports the SUMO backen
     from lanesim.sumo.simulation import EgoState, Neighbours
 
 RGB = tuple[int, int, int]
+#: View orientations of render() and video frames.
+VIEWS = ("road_up", "heading_up")
 
 #: Fractional bits of the fixed-point coordinates handed to OpenCV's fill calls.
 _SHIFT = 4
@@ -87,6 +89,13 @@ class RenderOptions:
     """Memory the cached road tiles may use (at least the 4 tiles of one view are kept)."""
     augment: Augmentation = field(default_factory=Augmentation)
     """Worn markings, noise, brightness, shadows, occluding vehicles (:mod:`lanesim.augment`)."""
+    view: str = "road_up"
+    """How ``render()`` and video frames turn: ``road_up`` (the road's direction up; a lane
+    change moves the ego's box, not the scene) or ``heading_up`` (the ego's heading up, as
+    the observation image and lane detection always use)."""
+    hud: bool = True
+    """Draw the HUD (speed, target, lane, action, step/time, reward, detection) on
+    ``render()`` and video frames; never on observations."""
 
     def __post_init__(self) -> None:
         checks = [
@@ -96,6 +105,7 @@ class RenderOptions:
             ("dash_length_m", self.dash_length_m > 0, "positive"),
             ("dash_gap_m", self.dash_gap_m >= 0, "zero or more"),
             ("tile_cache_mb", self.tile_cache_mb > 0, "positive"),
+            ("view", self.view in VIEWS, f"one of {', '.join(VIEWS)}"),
         ]
         for name, ok, allowed in checks:
             if not ok:
@@ -220,22 +230,24 @@ class BirdsEyeRenderer:
 
     # -- transforms ----------------------------------------------------------
 
-    def world_to_pixel(self, points_xy_m: np.ndarray, ego: EgoState) -> np.ndarray:
+    def world_to_pixel(self, points_xy_m: np.ndarray, ego: EgoState,
+                       view_heading_deg: float | None = None) -> np.ndarray:
         """World points (n, 2) in metres → frame pixel coordinates (n, 2) as (u, v) floats.
 
         The same transform the frame is drawn with: ``u`` right, ``v`` down,
         integer values at pixel centres, the ego's centre at ``(W/2, H/2)``,
-        its heading up.
+        its heading up (or ``view_heading_deg`` up, as :meth:`render` takes it).
         """
         cx, cy = ego.centre_m
         return self._to_pixel(np.asarray(points_xy_m, dtype=float), cx, cy,
-                              math.radians(ego.angle_deg))
+                              math.radians(_view_deg(ego, view_heading_deg)))
 
-    def pixel_to_world(self, points_px: np.ndarray, ego: EgoState) -> np.ndarray:
+    def pixel_to_world(self, points_px: np.ndarray, ego: EgoState,
+                       view_heading_deg: float | None = None) -> np.ndarray:
         """Inverse of :meth:`world_to_pixel`: (n, 2) pixel (u, v) → (n, 2) world metres."""
         points_px = np.asarray(points_px, dtype=float).reshape(-1, 2)
         cx, cy = ego.centre_m
-        heading = math.radians(ego.angle_deg)
+        heading = math.radians(_view_deg(ego, view_heading_deg))
         sin, cos = math.sin(heading), math.cos(heading)
         half = self.size_px / 2
         right_m = (points_px[:, 0] - half) * self.metres_per_pixel
@@ -256,11 +268,18 @@ class BirdsEyeRenderer:
 
     # -- the frame -----------------------------------------------------------
 
-    def render(self, ego: EgoState, neighbours: Neighbours | None = None) -> np.ndarray:
-        """The full-resolution RGB frame (size, size, 3) uint8 for this ego and its neighbours."""
+    def render(self, ego: EgoState, neighbours: Neighbours | None = None,
+               view_heading_deg: float | None = None) -> np.ndarray:
+        """The full-resolution RGB frame (size, size, 3) uint8 for this ego and its neighbours.
+
+        The view points where the ego heads (``heading_up``), or, with
+        ``view_heading_deg`` (SUMO's angle convention), that way up: given the
+        road's direction it is the ``road_up`` view, where a lane change moves
+        the ego sideways and turns only its own box, not the scene.
+        """
         size = self.size_px
         cx, cy = ego.centre_m
-        heading = math.radians(ego.angle_deg)
+        heading = math.radians(_view_deg(ego, view_heading_deg))
         sin, cos = math.sin(heading), math.cos(heading)
         # Frame pixel (u, v) → global raster pixel (world x / mpp, -world y / mpp).
         ppm, half = 1.0 / self.metres_per_pixel, size / 2
@@ -284,7 +303,7 @@ class BirdsEyeRenderer:
         aug = self.options.augment
         if aug.occluders:
             self._draw_occluders(frame, cx, cy, heading)
-        self._draw_ego(frame, ego)
+        self._draw_ego(frame, ego, heading)
         if aug.per_frame:  # worn markings are in the tiles (_road_polygons)
             frame = apply_frame_effects(frame, aug, self._rng)
         return frame
@@ -326,7 +345,18 @@ class BirdsEyeRenderer:
             # (a collision) would cut holes where they overlap (even-odd fill).
             cv2.fillConvexPoly(frame, quad, colour_of(type_id), cv2.LINE_AA, _SHIFT)
 
-    def _draw_ego(self, frame: np.ndarray, ego: EgoState) -> None:
+    def _draw_ego(self, frame: np.ndarray, ego: EgoState, view_heading: float) -> None:
+        yaw = math.radians(ego.angle_deg) - view_heading
+        if abs(math.sin(yaw)) > 1e-6 or math.cos(yaw) < 0:  # road_up: the ego's own yaw shows
+            half, ppm = self.size_px / 2, 1.0 / self.metres_per_pixel
+            ahead = np.array([math.sin(yaw), -math.cos(yaw)]) * ego.length_m * ppm / 2
+            right = np.array([math.cos(yaw), math.sin(yaw)]) * ego.width_m * ppm / 2
+            centre = np.array([half, half])
+            corners = np.array([centre + ahead - right, centre + ahead + right,
+                                centre - ahead + right, centre - ahead - right])
+            cv2.fillConvexPoly(frame, np.rint(corners * _ONE).astype(np.int32),
+                               self.options.ego_rgb, cv2.LINE_AA, _SHIFT)
+            return
         # Heading up and centred by definition: an upright rectangle around (W/2, H/2).
         quad = self._ego_quads.get((ego.length_m, ego.width_m))
         if quad is None:
@@ -484,6 +514,10 @@ def observation_renderer(network: RoadNetwork, full: RenderOptions,
     # The road comes from tiles of the full scale averaged down (made once, cached);
     # the vehicles are drawn at the small scale.
     return BirdsEyeRenderer(network, small, tile_source=BirdsEyeRenderer(network, full))
+
+
+def _view_deg(ego: EgoState, view_heading_deg: float | None) -> float:
+    return ego.angle_deg if view_heading_deg is None else view_heading_deg
 
 
 def gray(frame_rgb: np.ndarray) -> np.ndarray:

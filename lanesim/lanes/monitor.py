@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lanesim.lanes.birdseye import BirdsEyeConfig, BirdsEyeDetector
-from lanesim.lanes.overlay import draw_lanes
+from lanesim.lanes.overlay import OverlayStyle, draw_lanes
 from lanesim.lanes.score import FrameScore, ScoreConfig, ScoreSummary, score_frame, summarise
 from lanesim.lanes.truth import FrameTruth, LaneTruth
 from lanesim.lanes.types import LaneDetection
@@ -86,7 +86,21 @@ class LaneMonitor:
                 "ego_lane_correct": s.ego_lane_correct,
                 "offset_error_m": s.offset_error_m if not math.isnan(s.offset_error_m) else None}
 
-    def overlay(self, frame: np.ndarray) -> np.ndarray:
-        """``frame`` with the latest detected (magenta) and true (green) boundaries."""
+    def overlay(self, frame: np.ndarray, remap=None, caption: bool = True) -> np.ndarray:
+        """``frame`` with the latest detected (magenta) and true (green) boundaries.
+
+        ``remap`` maps the detection frame's pixels to ``frame``'s when ``frame`` is
+        another view of the same moment (a ``road_up`` video frame).
+        """
         accuracy = self.score.metric.accuracy if self.score is not None else None
-        return draw_lanes(frame, self.detection, self.frame_truth, accuracy)
+        style = OverlayStyle(caption=caption)
+        return draw_lanes(frame, self.detection, self.frame_truth, accuracy, style, remap=remap)
+
+    def summary_line(self) -> str | None:
+        """One line for the HUD: the estimate and its accuracy."""
+        d, s = self.detection, self.score
+        if d is None:
+            return None
+        lane = "?" if d.ego_lane_index is None else str(d.ego_lane_index + 1)
+        acc = f" acc {s.metric.accuracy:.0%}" if s is not None else ""
+        return f"det {lane}/{d.lane_count}{acc}"

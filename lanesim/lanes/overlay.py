@@ -50,11 +50,14 @@ def blend(frame: np.ndarray, layer: np.ndarray, style: OverlayStyle | None = Non
 
 def draw_lanes(frame: np.ndarray, detection: LaneDetection | None,
                truth: FrameTruth | None = None, accuracy: float | None = None,
-               style: OverlayStyle | None = None, scale: int = 1) -> np.ndarray:
+               style: OverlayStyle | None = None, scale: int = 1,
+               remap=None) -> np.ndarray:
     """The bird's-eye frame with true (green) and detected (magenta) boundaries.
 
     ``scale`` enlarges the frame (nearest neighbour) before drawing, so lines and
-    caption stay sharp on a picture meant for people.
+    caption stay sharp on a picture meant for people. ``remap`` ((n, 2) pixels →
+    (n, 2) pixels) moves the boundaries' points into ``frame``'s view when it is not
+    the one they were detected in.
     """
     style = style or OverlayStyle()
     if scale > 1:
@@ -63,7 +66,10 @@ def draw_lanes(frame: np.ndarray, detection: LaneDetection | None,
 
     def to_scaled(px: np.ndarray) -> np.ndarray:
         # Pixel centres: frame pixel u covers scaled pixels [u·s, u·s + s).
-        return (np.asarray(px) + 0.5) * scale - 0.5
+        px = np.asarray(px, dtype=float).reshape(-1, 2)
+        if remap is not None and len(px):
+            px = remap(px)
+        return (px + 0.5) * scale - 0.5
 
     if detection is not None:
         for b in detection.boundaries:
