@@ -122,14 +122,14 @@ class EgoConfig:
 class EpisodeConfig:
     duration_s: float = option(120.0, doc="time limit after the ego enters (truncation)",
                                min=1.0, max=36000.0)
-    step_length_s: float = option(0.1, doc="SUMO step; the decision interval must be a whole "
-                                  "number of steps", min=0.01, max=1.0)
+    step_length_s: float = option(0.5, doc="SUMO step; the decision interval must be a whole "
+                                  "number of steps (the reference: 0.1)", min=0.01, max=1.0)
     decision_interval_s: float = option(0.5, doc="each action holds this long", min=0.01,
                                         max=10.0)
-    reset: str = option("warmup", doc="'warm_state': start from a cached warmed-up SUMO "
+    reset: str = option("warm_state", doc="'warm_state': start from a cached warmed-up SUMO "
                         "state (lanesim.warmstate); 'warmup': simulate the warm-up each reset",
                         choices=("warm_state", "warmup"))
-    warm_states: int = option(64, doc="warmed-up states per scenario; an episode starts from "
+    warm_states: int = option(256, doc="warmed-up states per scenario; an episode starts from "
                               "the one its seed hashes to, continued with its own SUMO seed",
                               min=1, max=4096)
     reference: bool = option(False, doc="run the fidelity reference instead: 0.1 s steps, the "

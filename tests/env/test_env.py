@@ -108,8 +108,15 @@ def test_impossible_lane_change_is_idle_and_flagged():
 def test_lane_change_takes_visible_time():
     env = HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 0}))
     try:
-        env.reset(seed=0)
-        _, _, _, _, info = env.step(Action.LANE_LEFT)
+        for seed in range(6):  # a seed whose traffic leaves a gap on the left soon
+            env.reset(seed=seed)
+            for _ in range(4):
+                _, _, _, _, info = env.step(Action.LANE_LEFT)
+                if info["lane_change_started"]:
+                    break
+            if info["lane_change_started"]:
+                break
+        assert info["lane_change_started"]
         offsets, lanes = [], []
         for _ in range(6):
             obs, _, _, _, info = env.step(Action.IDLE)
