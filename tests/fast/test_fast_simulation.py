@@ -182,3 +182,22 @@ def test_with_the_window_on_ramp_traffic_still_arrives_from_the_ramp():
     finally:
         env.close()
     assert from_ramp, "no vehicle came down the ramp past the ego"
+
+
+@pytest.mark.parametrize("scenario", ["highway4_curved/default", "onramp/default",
+                                      "lanedrop/default", "highway3/light"])
+def test_the_window_drives_every_bundled_road(scenario):
+    env = HighwayEnv(scenario, ego_driver="sumo", overrides=overrides(
+        traffic={"window": WINDOW, "warmup_s": 90.0}, episode={"duration_s": 40.0}))
+    try:
+        env.reset(seed=0)
+        steps = 0
+        while True:
+            _, _, terminated, truncated, info = env.step(Action.IDLE)
+            steps += 1
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    assert info["reason"] in ("timeout", "arrived")
+    assert info["kpi"]["distance_m"] > 300
