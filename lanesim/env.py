@@ -15,8 +15,9 @@ scenario="my/scenario.toml")``.
  4   SLOWER      target speed − ``ego.speed_step_mps`` (at least 0)
 ===  ==========  ===========================================================
 
-Each action holds for ``episode.decision_interval_s`` (default 0.5 s = 5 SUMO
-steps of 0.1 s). A lane change to a lane that does not exist (or while one is in
+Each action holds for ``episode.decision_interval_s`` (default 0.5 s = one SUMO
+step of 0.5 s; the fidelity reference, ``episode.reference = true``, runs 5 steps
+of 0.1 s). A lane change to a lane that does not exist (or while one is in
 progress) is an IDLE, flagged ``info["invalid_action"]``; ``info["action_mask"]``
 says which actions are possible. With ``ego.safety = "sumo"`` SUMO's safe-speed
 and lane-change checks stay on: the ego never drives into a gap that is not
@@ -42,10 +43,14 @@ accuracy, and ``render()`` draws detected (magenta) over true (green) boundaries
 **Rewards** — the sum of the terms in :mod:`lanesim.rewards` (speed, collision,
 lane change, lane centre, refused), each reported in ``info["reward_terms"]``.
 
-**Starting state** — SUMO starts with ``--seed`` = the ``reset`` seed (or one
-drawn from ``self.np_random``), background traffic runs ``traffic.warmup_s``,
-then the ego enters on its route at ``ego.depart_pos_m`` on ``ego.start_lane``
-(random lanes are drawn from ``self.np_random``) at the highest safe speed.
+**Starting state** — background traffic that has run ``traffic.warmup_s``:
+with ``episode.reset = "warm_state"`` (the default) a cached warmed-up SUMO
+state (:mod:`lanesim.warmstate`) loaded with ``--seed`` = the ``reset`` seed (or
+one drawn from ``self.np_random``); with ``"warmup"`` the warm-up simulated
+from that seed. Then the ego enters on its route at ``ego.depart_pos_m`` on
+``ego.start_lane`` (random lanes are drawn from ``self.np_random``) at the
+highest safe speed. With ``[traffic] window`` SUMO then keeps only the ego's
+surroundings (:mod:`lanesim.window`).
 
 **Episode end** — *terminated* on a collision (``reason="collision"``) or when
 the ego reaches its route's end (``"arrived"``); *truncated* at
