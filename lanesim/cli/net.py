@@ -6,6 +6,7 @@
     lanesim net check FILE.net.xml           # XML, SUMO load, a usable route
     lanesim net info FILE_OR_BUNDLED_NAME    # edges, lanes, lengths, limits, routes
     lanesim net edit FILE_OR_BUNDLED_NAME    # netedit, when a display is available
+    lanesim net show FILE_OR_BUNDLED_NAME --out net.png   # a picture, no display needed
 
 The work is done by :mod:`lanesim.roads`; this module parses options and prints.
 """
@@ -85,6 +86,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                           "wheel) when a display is available.")
     edit.add_argument("net", metavar="FILE_OR_BUNDLED_NAME")
     edit.set_defaults(net_func=_edit)
+
+    show = sub.add_parser("show", help="draw a network into a PNG (headless)",
+                          description="Draw lanes and markings, edge ids, lane counts, "
+                          "direction arrows, junction connections and the default ego route "
+                          "(the longest source-to-sink path) into a PNG, with zoomed panels "
+                          "where lanes or roads join, split, start or end.")
+    show.add_argument("net", metavar="FILE_OR_BUNDLED_NAME")
+    show.add_argument("--out", type=Path, required=True, help="the PNG file to write")
+    show.set_defaults(net_func=_show)
 
 
 def main(options: argparse.Namespace) -> int:
@@ -185,6 +195,23 @@ def _edit(options: argparse.Namespace) -> int:
         print(f"{net_path.name} changed; keep the changes in its plain XML with "
               f"'lanesim net export-plain {shlex.quote(str(net_path))}'")
     return 0 if status == 0 else 1
+
+
+def _show(options: argparse.Namespace) -> int:
+    from lanesim.netshow import draw_network
+
+    out: Path = options.out
+    if out.is_dir():
+        raise LanesimError("--out", f"{out} is a folder", "give a file name, e.g. net.png")
+    if out.suffix.lower() != ".png":
+        raise LanesimError("--out", f"{out} is not a .png file", "name the picture NAME.png")
+    check_output_folder(out.parent if str(out.parent) else Path("."))
+    network = RoadNetwork(roads.resolve_net(options.net))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    draw_network(network, out)
+    print(f"wrote {out}")
+    print(_headline(network))
+    return 0
 
 
 # --------------------------------------------------------------------------- printing
