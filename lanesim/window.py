@@ -267,15 +267,24 @@ class TrafficWindow:
         speed away and leave through the front. Held at the ghost's speed while
         it is close ahead, handed back to SUMO once it is not.
         """
+        if not near_front:
+            return
         vehicles = self._vehicles
+        ok = ~np.isnan(s)
+        # Ghosts sorted by lane key, then position: each vehicle's leader is the
+        # first ghost after it in its own key's run.
+        idx = np.flatnonzero(ok)
+        order = idx[np.lexsort((s[idx], key[idx]))]
+        ks, ss = key[order], s[order]
         for vid, vs, vkey, speed in near_front:
-            ahead = np.flatnonzero((key == vkey) & (s > vs))
-            leader = ahead[np.argmin(s[ahead])] if len(ahead) else None
-            gap = s[leader] - vs if leader is not None else math.inf
+            lo = np.searchsorted(ks, vkey, side="left")
+            hi = np.searchsorted(ks, vkey, side="right")
+            j = lo + np.searchsorted(ss[lo:hi], vs, side="right")
+            gap = ss[j] - vs if j < hi else math.inf
             if gap < GHOST_GAP_M + FOLLOW_HEADWAY_S * speed:
                 # Its speed, less what closes a gap shorter than a safe one in 2 s.
                 short = max(0.0, GHOST_GAP_M + GHOST_HEADWAY_S * speed - gap)
-                target = max(0.0, float(self._ghosts.speed_mps[leader]) - short / 2.0)
+                target = max(0.0, float(self._ghosts.speed_mps[order[j]]) - short / 2.0)
                 vehicles.hold_speed(vid, target)
                 self._held.add(vid)
             elif vid in self._held:
