@@ -237,7 +237,8 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
                     "epsilon": round(epsilon_for(i), 4), "loss": loss,
                     "steps_per_s": round((run.step - steps_start) / elapsed, 1),
                     "updates_per_s": round((run.learner.updates - updates_start) / elapsed, 1),
-                    "phase": "train", "actor": i, "actor_steps_per_s": round(actor_sps, 1),
+                    "phase": "observe" if run.step < run.observe_until else "train",
+                    "actor": i, "actor_steps_per_s": round(actor_sps, 1),
                     "actor_restarts": restarts[i]})
             if run.step >= next_checkpoint:
                 run.checkpoint(epsilon_for(0))

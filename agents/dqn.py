@@ -640,7 +640,7 @@ class TrainingLog:
         import pandas as pd
 
         df = pd.read_csv(self.path)
-        df = df[df["phase"] == "train"]
+        df = df[df["phase"].isin(("observe", "train"))]
         if df.empty:
             return None
         fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
@@ -797,7 +797,8 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
                     "epsilon": round(epsilon, 4), "loss": loss,
                     "steps_per_s": round((run.step - steps_start) / elapsed, 1),
                     "updates_per_s": round((run.learner.updates - updates_start) / elapsed, 1),
-                    "phase": "train", "actor": kpi["stream"]})
+                    "phase": "observe" if run.step < run.observe_until else "train",
+                    "actor": kpi["stream"]})
                 bar.set_postfix(speed_kmh=f"{kpi['avg_speed_kmh']:.1f}", eps=f"{epsilon:.2f}")
             if run.step % cfg.checkpoint_every < cfg.num_envs:
                 run.checkpoint(epsilon)

@@ -37,6 +37,11 @@ def agent_names() -> list[str]:
     return sorted(AGENTS)
 
 
+def agent_forms() -> str:
+    """Every way to name an agent, for help texts: the names, dqn:CHECKPOINT, python:..."""
+    return ", ".join([*agent_names(), "dqn:CHECKPOINT", f"{USER_PREFIX}:MODULE:FACTORY"])
+
+
 def parse_spec(spec: str) -> tuple[str, str | None]:
     name, _, arg = spec.partition(":")
     if name == USER_PREFIX:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -24,8 +25,41 @@ from lanesim.errors import LanesimError
 EXIT_USAGE = 2
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Every option's default in its help; docstrings' RST markup shown as plain text.
+
+    Descriptions come from module docstrings, whose ``code`` and :mod:`role`
+    markup reads as noise in a terminal; their line breaks (usage examples) stay.
+    """
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        return super()._fill_text(plain_text(text), width, indent)
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = plain_text(action.help or "")
+        default = action.default
+        shown = not (default is None or default is False or default is argparse.SUPPRESS
+                     or default == [])
+        if action.option_strings and shown and "default" not in text.lower():
+            text = f"{text} (default: %(default)s)" if text else "default: %(default)s"
+        return text
+
+
+def plain_text(text: str) -> str:
+    """RST inline markup as plain text: ``x`` → x, :role:`x` → x, `x` → 'x'."""
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
+    text = re.sub(r"``([^`]+)``", r"\1", text)
+    return re.sub(r"`([^`]+)`", r"'\1'", text)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage mistake is one line like every other error."""
+    """argparse, but a usage mistake is one line like every other error, and help shows
+    defaults (:class:`HelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        # One look for every command: a command's own raw-description choice is ours too.
+        kwargs["formatter_class"] = HelpFormatter
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         where = self.prog.removeprefix("lanesim").strip() or "command line"

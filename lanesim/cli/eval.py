@@ -11,18 +11,24 @@ from pathlib import Path
 
 from lanesim.cli import run
 from lanesim.cli.common import non_negative_int, positive_int
+from lanesim.registry import agent_forms
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("eval", help="evaluate an agent on a scenario", description=__doc__)
-    p.add_argument("scenario", nargs="?", default="highway3/dense")
-    p.add_argument("--agent", default="dqn", help="dqn (bundled), dqn:CHECKPOINT, sumo, ...")
-    p.add_argument("--episodes", type=positive_int, default=5)
-    p.add_argument("--seed", type=non_negative_int, default=100)
-    p.add_argument("--out", type=Path, default=Path("runs/eval"))
-    p.add_argument("--video", action="store_true")
-    p.add_argument("--video-fps", type=positive_int, default=8)
-    p.add_argument("--safety", choices=("sumo", "none"))
+    p.add_argument("scenario", nargs="?", default="highway3/dense",
+                   help="bundled name or a scenario .toml (default: highway3/dense)")
+    p.add_argument("--agent", default="dqn", help=f"one of {agent_forms()} (dqn alone: the "
+                   "bundled model)")
+    p.add_argument("--episodes", type=positive_int, default=5, help="episodes to drive")
+    p.add_argument("--seed", type=non_negative_int, default=100,
+                   help="first seed (held out from training's seeds)")
+    p.add_argument("--out", type=Path, default=Path("runs/eval"),
+                   help="folder for episodes.csv and videos")
+    p.add_argument("--video", action="store_true", help="write the first episode as MP4")
+    p.add_argument("--video-fps", type=positive_int, default=8,
+                   help="frames per second of the video")
+    p.add_argument("--safety", choices=("sumo", "none"), help="override ego.safety")
     p.set_defaults(func=main, backend=None, gui=False)
 
 

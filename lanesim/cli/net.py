@@ -28,6 +28,9 @@ from lanesim.network import Edge, RoadNetwork
 from lanesim.sumo import binaries
 
 
+NET_HELP = "a .net.xml file, a folder holding one, or a bundled road (e.g. highway3)"
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("net", help="create, build, check and edit road networks",
                                    description=__doc__.split("\n\n")[0])
@@ -67,24 +70,25 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     export = sub.add_parser("export-plain", help="regenerate plain XML from a .net.xml",
                             description="Write NAME.nod.xml, NAME.edg.xml, NAME.con.xml "
                             "next to FILE (e.g. after saving it in netedit).")
-    export.add_argument("net_file", type=Path, metavar="FILE.net.xml")
+    export.add_argument("net_file", type=Path, metavar="FILE.net.xml",
+                        help="the network to export (its plain XML goes next to it)")
     export.set_defaults(net_func=_export)
 
     check = sub.add_parser("check", help="check that a network is usable",
                            description="Check well-formed XML, that SUMO loads the network, "
                            "and that a route of at least 500 m has 2 or more lanes.")
-    check.add_argument("net", metavar="FILE_OR_BUNDLED_NAME")
+    check.add_argument("net", metavar="FILE_OR_BUNDLED_NAME", help=NET_HELP)
     check.set_defaults(net_func=_check)
 
     info = sub.add_parser("info", help="summarise a network",
                           description="Edges, lanes per edge, lengths, speed limits, routes.")
-    info.add_argument("net", metavar="FILE_OR_BUNDLED_NAME")
+    info.add_argument("net", metavar="FILE_OR_BUNDLED_NAME", help=NET_HELP)
     info.set_defaults(net_func=_info)
 
     edit = sub.add_parser("edit", help="open a network in netedit",
                           description="Open a network in netedit (from the eclipse-sumo "
                           "wheel) when a display is available.")
-    edit.add_argument("net", metavar="FILE_OR_BUNDLED_NAME")
+    edit.add_argument("net", metavar="FILE_OR_BUNDLED_NAME", help=NET_HELP)
     edit.set_defaults(net_func=_edit)
 
     show = sub.add_parser("show", help="draw a network into a PNG (headless)",
@@ -92,7 +96,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                           "direction arrows, junction connections and the default ego route "
                           "(the longest source-to-sink path) into a PNG, with zoomed panels "
                           "where lanes or roads join, split, start or end.")
-    show.add_argument("net", metavar="FILE_OR_BUNDLED_NAME")
+    show.add_argument("net", metavar="FILE_OR_BUNDLED_NAME", help=NET_HELP)
     show.add_argument("--out", type=Path, required=True, help="the PNG file to write")
     show.set_defaults(net_func=_show)
 

@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from lanesim.cli.common import display_problem, format_table, non_negative_int, positive_int
 from lanesim.errors import LanesimError
+from lanesim.registry import agent_forms
 
 TABLE_COLUMNS = ["agent", "seed", "episode", "avg_speed_kmh", "distance_m", "overtakes",
                  "overtaken_by", "lane_changes", "collisions", "reason"]
@@ -22,16 +23,19 @@ def add_parser(sub) -> None:
     p = sub.add_parser("run", help="run episodes of a scenario with one agent",
                        description=__doc__)
     p.add_argument("scenario", help="bundled name (highway3/dense) or a scenario .toml")
-    p.add_argument("--agent", default="sumo", help="sumo, keep_lane, random, dqn[:CKPT]")
-    p.add_argument("--episodes", type=positive_int, default=1)
-    p.add_argument("--seed", type=non_negative_int, default=0)
-    p.add_argument("--out", type=Path, default=Path("runs/run"))
+    p.add_argument("--agent", default="sumo", help=f"one of {agent_forms()} (dqn alone: the "
+                   "bundled model)")
+    p.add_argument("--episodes", type=positive_int, default=1, help="episodes to drive")
+    p.add_argument("--seed", type=non_negative_int, default=0,
+                   help="first seed; episode k of seed s runs SUMO seed s*1000+k")
+    p.add_argument("--out", type=Path, default=Path("runs/run"),
+                   help="folder for episodes.csv (rows already there are skipped) and videos")
     p.add_argument("--video", action="store_true", help="write the first episode as MP4")
     p.add_argument("--video-fps", type=positive_int, default=8,
                    help="frames per second of the video (one frame per decision)")
     p.add_argument("--safety", choices=("sumo", "none"), help="override ego.safety")
-    p.add_argument("--backend", choices=("libsumo", "traci"),
-                   help="SUMO connection (default: libsumo; traci with --gui)")
+    p.add_argument("--backend", choices=("auto", "libsumo", "traci"),
+                   help="SUMO connection (default: auto = libsumo, or traci with --gui)")
     p.add_argument("--gui", action="store_true",
                    help="watch in sumo-gui (needs a display; uses the TraCI backend)")
     p.set_defaults(func=main)

@@ -12,33 +12,71 @@ without ``--address``; ``--address auto`` joins a running cluster).
 from __future__ import annotations
 
 import argparse
+import ast
+import importlib.util
 from pathlib import Path
 
 from lanesim.atomic import check_output_folder
-from lanesim.cli.common import non_negative_int, positive_int
+from lanesim.cli.common import finite_float, positive_int
 from lanesim.errors import LanesimError
+
+
+#: DQNConfig fields with a flag of their own outside the derived ones.
+_OWN_FLAGS = {"scenario"}
+#: Older spellings kept working.
+_ALIASES = {"total_steps": ["--steps"]}
+
+
+def dqn_config_fields() -> list[dict]:
+    """``DQNConfig``'s fields (name, type, default, docstring) read from agents/dqn.py's
+    source, so ``lanesim --help`` does not import torch. Flags are derived from these,
+    as CleanRL derives its command line from its ``Args`` dataclass."""
+    spec = importlib.util.find_spec("agents.dqn")
+    if spec is None or spec.origin is None:
+        return []
+    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+    constants = {t.id: ast.literal_eval(n.value) for n in tree.body
+                 if isinstance(n, ast.Assign) for t in n.targets
+                 if isinstance(t, ast.Name) and isinstance(n.value, ast.Tuple)
+                 and all(isinstance(e, ast.Constant) for e in n.value.elts)}
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "DQNConfig")
+    fields: list[dict] = []
+    for node in cls.body:
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            fields.append({"name": node.target.id, "type": ast.unparse(node.annotation),
+                           "default": ast.literal_eval(node.value), "doc": ""})
+        elif (isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
+              and isinstance(node.value.value, str) and fields and not fields[-1]["doc"]):
+            fields[-1]["doc"] = " ".join(node.value.value.split())
+    for f in fields:
+        if f["name"] == "obs" and "OBS_KINDS" in constants:
+            f["choices"] = constants["OBS_KINDS"]
+    return fields
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train the DQN agent", description=__doc__)
-    p.add_argument("scenario", nargs="?", default="highway3/dense")
-    p.add_argument("--obs", choices=("image", "sensor", "both"), default="both")
-    p.add_argument("--arch", choices=("seed", "compact"), default="compact")
-    p.add_argument("--dueling", action="store_true")
+    p.add_argument("scenario", nargs="?", default="highway3/dense",
+                   help="bundled name or scenario .toml to train on")
+    hyper = p.add_argument_group("DQNConfig (every field; the default is the dataclass's, "
+                                 "or --preset's)")
+    for f in dqn_config_fields():
+        if f["name"] in _OWN_FLAGS:
+            continue
+        flags = [f"--{f['name'].replace('_', '-')}", *_ALIASES.get(f["name"], [])]
+        kind = {"int": int, "float": finite_float, "str": str}.get(f["type"])
+        help_text = f"{f['doc']} (default: {f['default']})"
+        if f["type"] == "bool":
+            hyper.add_argument(*flags, dest=f["name"], action=argparse.BooleanOptionalAction,
+                               default=None, help=help_text)
+        else:
+            hyper.add_argument(*flags, dest=f["name"], type=kind, default=None,
+                               choices=f.get("choices"), help=help_text)
     p.add_argument("--preset", choices=("default", "seed"), default="default",
-                   help="'seed': the seed study's hyperparameters")
-    p.add_argument("--steps", type=positive_int, default=200_000)
-    p.add_argument("--num-envs", type=positive_int, default=1)
-    p.add_argument("--seed", type=non_negative_int, default=0)
-    p.add_argument("--learning-starts", type=non_negative_int)
-    p.add_argument("--buffer-size", type=positive_int)
-    p.add_argument("--checkpoint-every", type=positive_int, default=10_000)
-    p.add_argument("--test-episodes", type=non_negative_int, default=2)
-    p.add_argument("--safety", choices=("sumo", "none"), default="sumo")
+                   help="'seed': the seed study's hyperparameters (flags override them)")
     p.add_argument("--out", type=Path, default=None, help="output folder")
     p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--init-from", metavar="CKPT", help="start from this checkpoint's weights")
-    p.add_argument("--freeze-conv", action="store_true", help="with --init-from: fix the convs")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="'ray': Ape-X-style actors on Ray feeding one learner")
     p.add_argument("--actors", type=positive_int, default=2, help="Ray simulation actors")
@@ -77,17 +115,17 @@ def main(options: argparse.Namespace) -> int:
         raise LanesimError("--freeze-conv", "needs --init-from",
                            "give the checkpoint to start from")
     resolve_scenario_path(options.scenario)  # a bad name fails before anything is written
-    fields = dict(scenario=options.scenario, obs=options.obs, arch=options.arch,
-                  dueling=options.dueling, total_steps=options.steps,
-                  num_envs=options.num_envs, seed=options.seed,
-                  checkpoint_every=options.checkpoint_every,
-                  test_episodes=options.test_episodes, safety=options.safety,
-                  freeze_conv=options.freeze_conv)
-    for key in ("learning_starts", "buffer_size"):
-        if getattr(options, key) is not None:
-            fields[key] = getattr(options, key)
+    fields = {"scenario": options.scenario}
+    for f in dqn_config_fields():
+        value = getattr(options, f["name"], None)
+        if value is not None and f["name"] not in _OWN_FLAGS:
+            fields[f["name"]] = value
     cfg = seed_preset(**fields) if options.preset == "seed" else DQNConfig(**fields)
     cfg.validate()
+    if cfg.learning_starts >= cfg.total_steps:
+        print(f"note: --steps {cfg.total_steps} ends inside the observing phase: no gradient "
+              f"update will happen: learning starts at {cfg.learning_starts} "
+              "(lower --learning-starts or raise --steps)")
     out = options.resume or options.out
     if options.resume is None and (out / "checkpoint.pt").exists():
         raise LanesimError(out, "already holds a training run",
@@ -98,7 +136,7 @@ def main(options: argparse.Namespace) -> int:
     if options.backend == "ray":
         from agents.distributed import DistributedConfig, train_distributed
 
-        if options.num_envs != 1:
+        if cfg.num_envs != 1:
             raise LanesimError("--num-envs", "the Ray backend runs one env per actor",
                                "use --actors N instead")
         train_distributed(cfg, DistributedConfig(actors=options.actors, address=options.address),

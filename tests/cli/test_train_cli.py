@@ -1,0 +1,40 @@
+"""``lanesim train``: flags derived from DQNConfig, and an honest observing-only run."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+from agents.dqn import DQNConfig
+from lanesim.cli.train import dqn_config_fields
+from tests.roads import short_highway3_scenario
+
+
+def test_every_dqnconfig_field_is_a_flag(run_cli):
+    names = [f["name"] for f in dqn_config_fields()]
+    assert names == [f.name for f in dataclasses.fields(DQNConfig)]
+    defaults = {f["name"]: f["default"] for f in dqn_config_fields()}
+    assert defaults == {f.name: f.default for f in dataclasses.fields(DQNConfig)}
+    text = " ".join(run_cli("train", "--help").out.split())
+    for name in names:
+        if name != "scenario":
+            assert f"--{name.replace('_', '-')}" in text, name
+    assert "--gamma GAMMA discount factor (default: 0.99)" in text
+    assert "kinematics" in text  # --obs choices come from agents.dqn.OBS_KINDS
+
+
+def test_a_run_that_never_leaves_the_observing_phase_says_so(run_cli, tmp_path):
+    scenario = short_highway3_scenario(tmp_path, 800, 20, 10)
+    out = tmp_path / "run"
+    result = run_cli("--quiet", "train", scenario, "--steps", "60", "--learning-starts", "5000",
+                     "--buffer-size", "100", "--batch-size", "8", "--test-episodes", "0",
+                     "--gamma", "0.9", "--no-dueling", "--obs", "sensor", "--out", out)
+    assert result.status == 0, result.err
+    assert "no gradient update will happen: learning starts at 5000" in result.out
+    with (out / "training.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows and {r["phase"] for r in rows} == {"observe"}
+    import json
+
+    config = json.loads((out / "config.json").read_text())
+    assert config["gamma"] == 0.9 and config["batch_size"] == 8
