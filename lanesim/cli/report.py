@@ -24,6 +24,15 @@ def main(options: argparse.Namespace) -> int:
     from lanesim.cli.batch import print_summary
     from lanesim.report import build_report
 
+    from lanesim.runner import EpisodeLog, row_key
+
+    keys = [row_key(r) for r in EpisodeLog(options.folder / "episodes.csv").rows()
+            if r.get("episode", "").isdigit() and r.get("seed", "").isdigit()]
+    repeated = len(keys) - len(set(keys))
+    if repeated:
+        sys.stderr.write(f"lanesim: warning: {options.folder / 'episodes.csv'} has {repeated} "
+                         "row(s) repeating a (scenario, agent, seed, episode) key: those "
+                         "episodes count more than once in the summary\n")
     report = build_report(options.folder)
     print_summary(report.summary, markdown=options.markdown)
     names = ", ".join(p.name for p in report.files)

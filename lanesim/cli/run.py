@@ -47,9 +47,9 @@ def main(options: argparse.Namespace) -> int:
     from lanesim.registry import agent_overrides, ego_driver_for, make_agent
     from lanesim.runner import EpisodeLog, run_episode, write_video
 
-    backend = options.backend or ("traci" if options.gui else "libsumo")
+    backend = options.backend or "auto"
     if options.gui:
-        if backend != "traci":
+        if backend == "libsumo":
             raise LanesimError("--gui", "sumo-gui runs over TraCI, not libsumo",
                                "drop --backend libsumo")
         problem = display_problem()
@@ -66,22 +66,32 @@ def main(options: argparse.Namespace) -> int:
     try:
         policy = make_agent(options.agent, env.observation_space)
         log = EpisodeLog(options.out / "episodes.csv")
+        # As `lanesim batch` does: an episode whose row is already there is not run again.
+        done = log.done_keys()
+        label = env.scenario.name
+        todo = [e for e in range(options.episodes)
+                if (label, policy.name, options.seed, e) not in done]
+        if len(todo) < options.episodes:
+            print(f"skipping {options.episodes - len(todo)} episode(s) already in {log.path} "
+                  f"(scenario {label}, agent {policy.name}, seed {options.seed})")
         rows = []
-        for episode in tqdm(range(options.episodes), desc=f"{options.agent} episodes",
+        for episode in tqdm(todo, desc=f"{options.agent} episodes",
                             disable=options.quiet, unit="ep"):
-            frames = [] if options.video and episode == 0 else None
+            frames = [] if options.video and episode == todo[0] else None
             row = run_episode(env, policy, options.seed, episode, frames)
             # Made once an episode has finished: a scenario that cannot start leaves no folder.
             make_output_folder(options.out)
             log.append([row])
             rows.append(row)
             if frames:
-                path = write_video(frames, options.out / "episode0.mp4", options.video_fps)
+                path = write_video(frames, options.out / f"episode{episode}.mp4",
+                                   options.video_fps)
                 print(f"video: {path} ({len(frames)} frames, one per "
                       f"{env.scenario.episode.decision_interval_s:g} s decision, "
                       f"{options.video_fps} fps)")
     finally:
         env.close()
-    print(format_table(rows, TABLE_COLUMNS))
+    if rows:
+        print(format_table(rows, TABLE_COLUMNS))
     print(f"episodes: {log.path}")
     return 0

@@ -1,0 +1,31 @@
+"""``lanesim run`` into a folder that holds the same rows skips them; ``report`` warns
+about duplicate keys."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from tests.roads import short_highway3_scenario
+
+
+def test_run_again_skips_finished_episodes_and_report_warns_on_duplicates(run_cli, tmp_path):
+    scenario = short_highway3_scenario(tmp_path, 800, 20, 8)
+    out = tmp_path / "out"
+    first = run_cli("--quiet", "run", scenario, "--agent", "keep_lane", "--episodes", "2",
+                    "--out", out)
+    assert first.status == 0, first.err
+    again = run_cli("--quiet", "run", scenario, "--agent", "keep_lane", "--episodes", "3",
+                    "--out", out)
+    assert again.status == 0, again.err
+    assert "skipping 2 episode(s) already in" in again.out
+    df = pd.read_csv(out / "episodes.csv")
+    assert sorted(df["episode"]) == [0, 1, 2]  # episode 2 is new; 0 and 1 not repeated
+    assert not df.duplicated(["scenario", "agent", "seed", "episode"]).any()
+
+    clean = run_cli("report", out)
+    assert clean.status == 0 and "warning" not in clean.err
+    lines = (out / "episodes.csv").read_text().splitlines(keepends=True)
+    (out / "episodes.csv").write_text("".join(lines + [lines[1]]))  # a copied row
+    warned = run_cli("report", out)
+    assert warned.status == 0
+    assert "1 row(s) repeating a (scenario, agent, seed, episode) key" in warned.err
