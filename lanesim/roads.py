@@ -30,7 +30,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from lanesim import atomic
-from lanesim.errors import LanesimError
+from lanesim.errors import LanesimError, SumoError
 from lanesim.network import RoadNetwork, check_xml
 from lanesim.sumo import binaries
 
@@ -467,12 +467,42 @@ def build(target: str | Path, force: bool = False) -> BuildResult:
         for kind, path in sources.items():
             shutil.copyfile(path, scratch_dir / path.name)
             args += [SOURCE_KINDS[kind], path.name]
-        binaries.netconvert([*args, *NETCONVERT_OPTIONS, "--output-file", net_path.name],
-                            where=str(folder), cwd=scratch_dir)
+        try:
+            binaries.netconvert([*args, *NETCONVERT_OPTIONS, "--output-file", net_path.name],
+                                where=str(folder), cwd=scratch_dir)
+        except SumoError as err:
+            raise _connections_hint(err, sources, scratch_dir, net_path.name) from None
         built_with = _unstamp(scratch_dir / net_path.name)
         os.replace(scratch_dir / net_path.name, net_path)
     _write_record(folder, net_path, sources, built_with)
     return BuildResult(net_path, rebuilt=True)
+
+
+def _connections_hint(err: SumoError, sources: dict[str, Path], scratch_dir: Path,
+                      net_name: str) -> SumoError:
+    """Name the ``.con.xml`` when it is what breaks the build.
+
+    ``net export-plain`` writes every connection down; after the edges or nodes are
+    edited they can name lanes or edges that are gone, and netconvert's message names
+    no file. A second try without the connections tells whether they are the cause.
+    """
+    con = sources.get("con")
+    if con is None:
+        return err
+    args = []
+    for kind, path in sources.items():
+        if kind != "con":
+            args += [SOURCE_KINDS[kind], path.name]
+    try:
+        binaries.netconvert([*args, *NETCONVERT_OPTIONS, "--output-file", f"probe-{net_name}"],
+                            where="probe", cwd=scratch_dir)
+    except SumoError:
+        return SumoError(err.where, err.what, f"fix the file SUMO names; {con.name} (from "
+                         "'net export-plain') may also no longer match the edited edges")
+    return SumoError(err.where, err.what,
+                     f"{con.name} is the likely cause: the road builds without it, so its "
+                     "connections no longer match the edited edges or nodes; fix them, or "
+                     f"delete {con.name} to let netconvert choose the connections")
 
 
 def export_plain(net_xml: str | Path) -> list[Path]:

@@ -136,6 +136,10 @@ def _new(options: argparse.Namespace) -> int:
         if out.exists():
             out.rmdir()  # empty, checked above
         os.replace(scratch, out)
+        # mkdtemp makes the scratch folder 0700; the road is a normal folder (umask's mode).
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(out, 0o777 & ~umask)
     except LanesimError as err:
         shutil.rmtree(scratch, ignore_errors=True)
         # The scratch folder is gone: name the command, not the file in it.
