@@ -721,7 +721,7 @@ def start_run(cfg: DQNConfig, out: Path, observation_space: gym.spaces.Dict, n_a
         random.setstate(state["rng"]["python"])
         torch.set_rng_state(state["rng"]["torch"])
         # The replay memory is not in the checkpoint (it would be hundreds of MB):
-        # refill part of it with the current policy before updating again.
+        # refill part of it (acting at ε = 1, as any observing phase) before updating again.
         run.observe_until = run.step + min(cfg.learning_starts, 2_000)
     elif init_from:
         init = load_checkpoint(init_from)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from lanesim.batch.spec import Task
@@ -29,7 +29,6 @@ class TaskResult:
     worker_s: float = 0.0
     #: False for a failure a second try would repeat (an episode past its time limit).
     retry: bool = True
-    meta: dict[str, Any] = field(default_factory=dict)
 
 
 def timed_out(task: Task) -> TaskResult:
@@ -85,13 +84,3 @@ class EpisodeWorker:
                 env.close()
             except Exception:  # closing after a failure must not raise a second error
                 pass
-
-    def pid(self) -> int:
-        """For tests and tools that look for a worker's process (Ray actors)."""
-        import os
-
-        return os.getpid()
-
-    def ping(self) -> bool:
-        """For backends that check a worker is up (Ray actors)."""
-        return True

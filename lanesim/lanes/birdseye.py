@@ -126,7 +126,8 @@ class BirdsEyeConfig:
     lane_width_m: tuple[float, float] = (2.3, 5.0)
     """Plausible lane widths; outside them confidence drops."""
     duplicate_px: float = 2.0
-    """Two fits closer than this (median over shared rows) are one boundary."""
+    """Two fits closer than this (mean distance over the rows both reach, compared
+    every 8 rows) are one boundary."""
     sample_step_px: int = 8
     """Row step of the sampled ``points_px`` / ``points_m`` of each boundary."""
 
@@ -633,11 +634,17 @@ def _horner(coeffs: np.ndarray, x: float) -> float:
     return out
 
 
+#: Rows at which two fits are compared for duplicates; fixed (not ``sample_step_px``)
+#: so that the output sampling does not change which boundaries are kept.
+_DUPLICATE_ROW_STEP_PX = 8.0
+
+
 def _drop_duplicates(fitted: list[tuple[DetectedBoundary, int]], height: int,
                      tolerance_px: float) -> list[DetectedBoundary]:
-    """Strongest first, drop fits within ``tolerance_px`` (mean over shared rows) of a kept one."""
+    """Strongest first, drop fits within ``tolerance_px`` of a kept one: the mean
+    distance over the rows both reach, compared every ``_DUPLICATE_ROW_STEP_PX`` rows."""
     fitted = sorted(fitted, key=lambda f: -f[1])
-    rows = np.arange(0.0, height, 8.0)
+    rows = np.arange(0.0, height, _DUPLICATE_ROW_STEP_PX)
     cols = np.array([b.u_at(rows) for b, _ in fitted])
     diff = np.abs(cols[:, None, :] - cols[None, :, :])
     shared = ~np.isnan(diff)
