@@ -26,7 +26,6 @@ import math
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -40,9 +39,7 @@ from lanesim.augment import (
 )
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork, offset_polyline
-
-if TYPE_CHECKING:  # type hints only: the renderer never imports the SUMO backend
-    from lanesim.sumo.simulation import EgoState, Neighbours
+from lanesim.sumo import EgoState, Neighbours
 
 RGB = tuple[int, int, int]
 #: View orientations of render() and video frames.

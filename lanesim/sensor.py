@@ -15,15 +15,12 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lanesim.errors import LanesimError
-
-if TYPE_CHECKING:  # type hints only: the sensor never imports the SUMO backend
-    from lanesim.network import RoadNetwork
-    from lanesim.sumo.simulation import EgoState, Neighbours
+from lanesim.network import RoadNetwork
+from lanesim.sumo import EgoState, Neighbours
 
 #: Road-edge candidate lists are kept for this many grid cells (LRU).
 _MAX_CACHED_CELLS = 4096

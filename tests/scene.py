@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from lanesim.sumo.simulation import EgoState, Neighbours
+from lanesim.sumo import EgoState, Neighbours
 
 EGO_LEN_M, EGO_WIDTH_M = 5.0, 1.8
 

@@ -27,7 +27,7 @@ import numpy as np
 from lanesim.network import RoadNetwork
 from lanesim.render import BirdsEyeRenderer, RenderOptions, observation_image
 from lanesim.sensor import RaySensor
-from lanesim.sumo.simulation import EgoState, Neighbours
+from lanesim.sumo import EgoState, Neighbours
 
 EGO_SPEED_MPS = 30.0
 DECISION_S = 0.5

@@ -22,11 +22,11 @@ from lanesim.lanes.overlay import OverlayStyle, draw_lanes
 from lanesim.lanes.score import FrameScore, ScoreConfig, ScoreSummary, score_frame, summarise
 from lanesim.lanes.truth import FrameTruth, LaneTruth
 from lanesim.lanes.types import LaneDetection
+from lanesim.sumo import EgoState
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # type hints only: the network and the renderer load sumolib
     from lanesim.network import RoadNetwork
     from lanesim.render import BirdsEyeRenderer
-    from lanesim.sumo.simulation import EgoState
 
 #: KPI columns a lane-detection episode adds (DESIGN.md §5), in order.
 KPI_COLUMNS = ("lane_detection_accuracy", "lane_detection_fp_rate", "lane_detection_fn_rate",

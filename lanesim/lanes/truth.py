@@ -31,11 +31,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lanesim.lanes.types import EgoLane, ego_lane
+from lanesim.sumo import EgoState
 
-if TYPE_CHECKING:  # type hints only: lanesim.lanes never imports SUMO or sumolib
+if TYPE_CHECKING:  # type hints only: the network and the renderer load sumolib
     from lanesim.network import RoadNetwork
     from lanesim.render import BirdsEyeRenderer
-    from lanesim.sumo.simulation import EgoState
 
 #: Boundary pieces whose ends are this close (m) join without further checks.
 _JOIN_M = 0.5

@@ -1,21 +1,43 @@
-"""The only package that imports libsumo/traci or runs SUMO's binaries."""
+"""The SUMO backend: the only package that imports libsumo/traci or runs SUMO's binaries.
 
-from lanesim.sumo.binaries import binary, netconvert, run_tool
-from lanesim.sumo.simulation import (
-    BACKENDS,
-    Collision,
-    EgoState,
-    Neighbours,
-    SecondSimulationWarning,
-    Simulation,
-    Snapshot,
-    SumoConfig,
-    libsumo_in_use,
-    sumo_version,
-)
+- :mod:`~lanesim.sumo.types` — the value types a step hands out (:class:`Snapshot`,
+  :class:`EgoState`, :class:`Neighbours`, :class:`Collision`); numpy only;
+- :mod:`~lanesim.sumo.simulation` — :class:`Simulation`, one running SUMO, and
+  :class:`SumoConfig`, every option it is started with;
+- :mod:`~lanesim.sumo.binaries` — ``sumo``, ``netconvert`` and SUMO's tools from
+  the pinned wheel;
+- :mod:`~lanesim.sumo.vehicles` — background vehicles moved in and out of a run.
+
+The value types are imported here eagerly and everything else on first use, so
+that the renderer, the sensor and lane detection can import the types without
+loading sumolib or a backend.
+"""
+
+from importlib import import_module
+
+from lanesim.sumo.types import Collision, EgoState, Neighbours, Snapshot
+
+#: Public names that live in a module with SUMO behind it, loaded when first used.
+_LAZY = {
+    "BACKENDS": "simulation", "SecondSimulationWarning": "simulation",
+    "Simulation": "simulation", "SumoConfig": "simulation",
+    "libsumo_in_use": "simulation", "sumo_version": "simulation",
+    "binary": "binaries", "netconvert": "binaries", "run_tool": "binaries",
+}
 
 __all__ = [
-    "BACKENDS", "SecondSimulationWarning", "libsumo_in_use",
-    "Collision", "EgoState", "Neighbours", "Simulation", "Snapshot", "SumoConfig",
-    "binary", "netconvert", "run_tool", "sumo_version",
+    "Collision", "EgoState", "Neighbours", "Snapshot", *_LAZY,
 ]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'lanesim.sumo' has no attribute {name!r}")
+    value = getattr(import_module(f"lanesim.sumo.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

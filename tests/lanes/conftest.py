@@ -10,7 +10,7 @@ import pytest
 from lanesim.network import RoadNetwork
 from lanesim.render import BirdsEyeRenderer
 from lanesim.roads import bundled_net_path
-from lanesim.sumo.simulation import EgoState
+from lanesim.sumo import EgoState
 
 EGO_LEN, EGO_WID = 4.5, 1.8
 

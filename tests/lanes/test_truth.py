@@ -19,10 +19,12 @@ MPP = 0.3125
 
 
 def test_lanes_package_imports_no_sumo():
+    # The value types (lanesim.sumo.types, numpy only) are allowed; nothing else of the backend.
     code = ("import sys, lanesim.lanes.birdseye, lanesim.lanes.truth, lanesim.lanes.score, "
             "lanesim.lanes.camera, lanesim.lanes.overlay, lanesim.lanes.monitor\n"
             "bad = [m for m in sys.modules if m.split('.')[0] in "
-            "('libsumo', 'traci', 'sumolib') or m.startswith('lanesim.sumo')]\n"
+            "('libsumo', 'traci', 'sumolib') or m.startswith('lanesim.sumo') "
+            "and m not in ('lanesim.sumo', 'lanesim.sumo.types')]\n"
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
 

@@ -10,7 +10,7 @@ import pytest
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork, offset_polyline
 from lanesim.render import BirdsEyeRenderer, RenderOptions, observation_image
-from lanesim.sumo.simulation import EgoState
+from lanesim.sumo import EgoState
 from tests.scene import ego_at, relative, vehicles
 
 OPT = RenderOptions()

@@ -10,7 +10,7 @@ import pytest
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork
 from lanesim.sensor import RaySensor
-from lanesim.sumo.simulation import Neighbours
+from lanesim.sumo import Neighbours
 from tests.scene import ego_at, relative, vehicles
 
 RANGE_M = 100.0
