@@ -267,11 +267,15 @@ def bundled_scenarios() -> list[str]:
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> tuple[str, Path]:
-    """A bundled name ('highway3/dense') or a file path → (display name, file)."""
+    """A bundled name ('highway3/dense') or a file path → (display name, file).
+
+    A file's display name — the ``scenario`` column of its rows — is its stem, however
+    the path is spelt, so ``run`` and ``batch`` label the same file alike.
+    """
     text = str(name_or_path)
     path = Path(text)
     if path.suffix == ".toml" or path.exists():
-        return path.stem if path.parent == Path() else text, path
+        return path.stem, path
     parts = text.split("/")
     if len(parts) == 2:
         candidate = Path(str(resources.files("sumo_nets") / parts[0] / f"{parts[1]}.toml"))

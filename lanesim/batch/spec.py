@@ -293,7 +293,8 @@ def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str
         except LanesimError as err:
             raise LanesimError(where, f"{what} with the spec's overrides: {err.what}",
                                err.hint) from None
-        label = entry.label or _default_label(entry.name, own)
+        # The scenario's own name (a file's stem), as `lanesim run` labels its rows.
+        label = entry.label or _default_label(load_scenario(ref).name, own)
         table_config = config.to_table(scenario)
         for machine_specific in ("source", "network_file", "name"):
             table_config.pop(machine_specific, None)

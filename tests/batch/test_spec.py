@@ -45,7 +45,7 @@ def test_scenario_entries_labels_and_relative_paths(tmp_path):
     spec = resolve(spec_file)
     labels = [s.label for s in spec.scenarios]
     assert labels == ["highway3/dense[traffic.density_veh_h_lane=600]", "dense-900",
-                      "../mine/light.toml"]
+                      "light"]  # a file is labelled by its stem, as `lanesim run` does
     assert spec.scenarios[1].config["traffic"]["density_veh_h_lane"] == 900.0
     # Global overrides first, the entry's own on top, per key.
     assert spec.scenarios[0].overrides["traffic"] == {"warmup_s": 10,
@@ -135,5 +135,5 @@ def test_scenario_paths_on_the_command_line_are_relative_to_the_working_folder(
     spec_file = write_spec(tmp_path / "specs" / "s.toml", **GOOD)
     monkeypatch.chdir(tmp_path)
     spec = resolve(spec_file, scenarios=["mine.toml"])
-    assert spec.scenarios[0].label == "mine.toml"
+    assert spec.scenarios[0].label == "mine"  # the stem, as `lanesim run` labels it
     assert spec.scenarios[0].ref == str((tmp_path / "mine.toml").resolve())

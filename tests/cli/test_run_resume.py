@@ -29,3 +29,20 @@ def test_run_again_skips_finished_episodes_and_report_warns_on_duplicates(run_cl
     warned = run_cli("report", out)
     assert warned.status == 0
     assert "1 row(s) repeating a (scenario, agent, seed, episode) key" in warned.err
+
+
+def test_the_same_scenario_file_gets_the_same_label_in_run_and_batch(run_cli, tmp_path,
+                                                                      monkeypatch):
+    from lanesim.batch.spec import resolve
+
+    scenario = short_highway3_scenario(tmp_path, 800, 20, 5)  # tmp_path/short.toml
+    spec = tmp_path / "specs" / "b.toml"
+    spec.parent.mkdir()
+    spec.write_text('scenarios = ["../short.toml"]\nagents = ["keep_lane"]\nseeds = [0]\n')
+    monkeypatch.chdir(tmp_path)
+    for spelling in ("short.toml", "./short.toml", scenario):
+        out = tmp_path / f"out{abs(hash(str(spelling)))}"
+        assert run_cli("--quiet", "run", spelling, "--agent", "keep_lane", "--out",
+                       out).status == 0
+        assert set(pd.read_csv(out / "episodes.csv")["scenario"]) == {"short"}
+    assert [s.label for s in resolve(spec).scenarios] == ["short"]
