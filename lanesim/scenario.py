@@ -363,7 +363,7 @@ def _check_observation(obs: ObservationConfig, where: str) -> None:
 
 
 def _network_file(network: NetworkConfig, where: str, base_dir: Path) -> Path:
-    from lanesim.roads import bundled_net_path
+    from lanesim.roads.bundled import bundled_net_path
 
     if bool(network.name) == bool(network.path):
         raise LanesimError(where, "[network] needs exactly one of 'name' or 'path'",
