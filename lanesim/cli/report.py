@@ -23,7 +23,6 @@ def add_parser(sub) -> None:
 def main(options: argparse.Namespace) -> int:
     from lanesim.cli.batch import print_summary
     from lanesim.report import build_report
-
     from lanesim.runner import EpisodeLog, row_key
 
     keys = [row_key(r) for r in EpisodeLog(options.folder / "episodes.csv").rows()

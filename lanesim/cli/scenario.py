@@ -16,7 +16,6 @@ import json
 from typing import Any
 
 
-
 def add_parser(sub) -> None:
     p = sub.add_parser("scenario", help="show a resolved scenario, or list every key",
                        description=__doc__.split("\n\n")[0])

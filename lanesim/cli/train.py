@@ -20,7 +20,6 @@ from lanesim.atomic import check_output_folder
 from lanesim.cli.common import finite_float, positive_int
 from lanesim.errors import LanesimError
 
-
 #: DQNConfig fields with a flag of their own outside the derived ones.
 _OWN_FLAGS = {"scenario"}
 #: Older spellings kept working.

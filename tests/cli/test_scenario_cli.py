@@ -21,15 +21,14 @@ def test_scenario_show_round_trips(run_cli, tmp_path, name):
     result = run_cli("scenario", "show", name)
     assert result.status == 0, result.err
     text = result.out
-    for section, key, _, doc in describe():
-        if "." not in key:
-            assert f"# {doc}" in text or not doc
+    for _, key, _, doc in describe():
+        if doc:
+            assert f"# {doc}" in text, key
     copy = tmp_path / "copy.toml"
     copy.write_text(text)
     assert comparable(load_scenario(copy)) == comparable(load_scenario(name))
     # Edited, the copy is a scenario of the user's.
-    copy.write_text(text.replace("density_veh_h_lane = ", "density_veh_h_lane = 1.0 + 0 * ", 0)
-                    .replace("safety = \"sumo\"", "safety = \"none\""))
+    copy.write_text(text.replace('safety = "sumo"', 'safety = "none"'))
     assert load_scenario(copy).ego.safety == "none"
 
 
