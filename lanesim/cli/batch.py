@@ -79,10 +79,12 @@ def main(options: argparse.Namespace) -> int:
 
 def print_summary(summary, markdown: bool = False) -> None:
     """The summary table: plain text for terminals, Markdown for READMEs."""
-    from lanesim.report import markdown_table, table_rows
+    from lanesim.report import markdown_table, table_notes, table_rows
 
     rows, columns = table_rows(summary)
     print(markdown_table(rows, columns) if markdown else format_table(rows, columns))
+    notes = table_notes(summary)
+    print("\n".join(["", *(f"*{n}*" for n in notes)]) if markdown else "\n".join(notes))
 
 
 def finish(result) -> int:

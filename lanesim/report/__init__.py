@@ -23,9 +23,14 @@ EPISODES = "episodes.csv"
 SUMMARY = "summary.csv"
 PLOTS = ("kpi_bars.png", "distributions.png")
 #: (summary KPI, printed heading, decimals) of the printed table.
+#: The summary table's KPI columns (the README's results tables have the same ones).
 TABLE_KPIS = [("avg_speed_kmh", "speed km/h", 1), ("overtakes", "overtakes", 1),
-              ("overtaken_by", "overtaken by", 1), ("lane_changes", "lane changes", 1),
-              ("collisions", "collisions", 2), ("return", "return", 1)]
+              ("overtaken_by", "overtaken by", 1),
+              ("lane_changes_per_km", "lane changes/km", 2),
+              ("collisions", "collisions/episode", 2), ("min_ttc_s", "min TTC s", 1),
+              ("return", "return", 1)]
+#: Fewer episodes than this per row make its intervals too wide to rely on.
+MIN_EPISODES = 5
 
 
 @dataclass
@@ -85,6 +90,18 @@ def _mean_ci(mean: float, high: float, decimals: int) -> str:
     if high is None or math.isnan(high):
         return f"{mean:.{decimals}f}"
     return f"{mean:.{decimals}f} ± {high - mean:.{decimals}f}"
+
+
+def table_notes(summary: pd.DataFrame) -> list[str]:
+    """What ``±`` means, and a warning for rows with fewer than MIN_EPISODES episodes."""
+    notes = ["± = half-width of the 95 % Student-t confidence interval of the mean over the "
+             "row's n episodes (no ± with n = 1)"]
+    few = [f"{s['scenario']} / {s['agent']} (n = {int(s['episodes'])})"
+           for _, s in summary.iterrows() if int(s["episodes"]) < MIN_EPISODES]
+    if few:
+        notes.append(f"warning: fewer than {MIN_EPISODES} episodes, intervals are too wide to "
+                     f"rely on: {', '.join(few)}")
+    return notes
 
 
 def markdown_table(rows: list[dict[str, str]], columns: list[str]) -> str:

@@ -77,8 +77,11 @@ def test_report_rebuilds_and_prints_markdown(small_batch, tmp_path, run_cli):
         (folder / name).unlink()
     result = run_cli("report", folder, "--markdown")
     assert result.status == 0, result.err
-    lines = result.out.strip().splitlines()
+    lines = [line for line in result.out.strip().splitlines() if line.startswith("|")]
     assert lines[0].startswith("| scenario | agent | n | errors | speed km/h |")
+    assert "| lane changes/km | collisions/episode | min TTC s |" in lines[0]  # README's
+    assert "95 % Student-t confidence interval" in result.out  # what ± is
+    assert "warning: fewer than 5 episodes" in result.out  # n = 3 here
     assert set(lines[1]) <= set("|-: ")
     assert len(lines) == 2 + len(SMALL["scenarios"]) * len(SMALL["agents"])
     assert lines[2].startswith("| highway3/dense | sumo | 3 | 0 | ") and " ± " in lines[2]
