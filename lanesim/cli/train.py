@@ -30,14 +30,24 @@ def dqn_config_fields() -> list[dict]:
     """``DQNConfig``'s fields (name, type, default, docstring) read from agents/dqn.py's
     source, so ``lanesim --help`` does not import torch. Flags are derived from these,
     as CleanRL derives its command line from its ``Args`` dataclass."""
-    spec = importlib.util.find_spec("agents.dqn")
-    if spec is None or spec.origin is None:
+    spec = importlib.util.find_spec("agents")
+    if spec is None or not spec.submodule_search_locations:
         return []
-    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
-    constants = {t.id: ast.literal_eval(n.value) for n in tree.body
-                 if isinstance(n, ast.Assign) for t in n.targets
-                 if isinstance(t, ast.Name) and isinstance(n.value, ast.Tuple)
-                 and all(isinstance(e, ast.Constant) for e in n.value.elts)}
+    folder = Path(next(iter(spec.submodule_search_locations)))
+    # agents/dqn.py first; the class may live in a sibling module it imports from.
+    for source in [folder / "dqn.py", *sorted(folder.glob("*.py"))]:
+        if source.is_file() and "class DQNConfig" in (text := source.read_text("utf-8")):
+            break
+    else:
+        return []
+    constants: dict[str, tuple] = {}
+    for other in folder.glob("*.py"):
+        for n in ast.parse(other.read_text("utf-8")).body:
+            if (isinstance(n, ast.Assign) and isinstance(n.value, ast.Tuple)
+                    and all(isinstance(e, ast.Constant) for e in n.value.elts)):
+                constants.update({t.id: ast.literal_eval(n.value) for t in n.targets
+                                  if isinstance(t, ast.Name)})
+    tree = ast.parse(text)
     cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "DQNConfig")
     fields: list[dict] = []
     for node in cls.body:
