@@ -28,19 +28,18 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.checkpoint import space_signature
 from agents.dqn import (
     Collector,
     DQNConfig,
-    ReplayMemory,
-    TrainingLog,
     finish,
     linear_epsilon,
     make_network,
     make_vector_env,
-    resolve_config,
-    space_signature,
     start_run,
 )
+from agents.replay import ReplayMemory
+from agents.training import TrainingLog, resolve_config
 from lanesim.atomic import write_text
 from lanesim.errors import LanesimError
 
@@ -188,7 +187,7 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
         published_at = run.learner.updates
 
         def epsilon_for(i: int) -> float:
-            if run.step < run.observe_until:
+            if run.observing:
                 return 1.0
             # The single-process schedule while it is above the actor's rung of the
             # Ape-X ladder, then the rung: early on every actor explores as much as
@@ -199,9 +198,9 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
         pending = {actors[i].collect.remote(dist.collect_steps, epsilon_for(i), weights): i
                    for i in range(dist.actors)}
         loss = math.nan
-        t_start, steps_start, updates_start = time.perf_counter(), run.step, run.learner.updates
+        run.start_clock()
         bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
-                   desc="Observing" if run.step < run.observe_until else "Training")
+                   desc="Observing" if run.observing else "Training")
         next_checkpoint = (run.step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
         while run.step < cfg.total_steps:
             ready, _ = ray.wait(list(pending), num_returns=1)
@@ -223,23 +222,14 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
             new_loss = run.maybe_update(memory, new_steps)
             loss = loss if new_loss is None else new_loss
             bar.update(new_steps)
-            if run.step >= run.observe_until:
+            if not run.observing:
                 bar.set_description("Training")
             if run.learner.updates - published_at >= dist.publish_every_updates:
                 weights = ray.put({k: v.cpu() for k, v in
                                    run.learner.online.state_dict().items()})
                 published_at = run.learner.updates
-            elapsed = max(time.perf_counter() - t_start, 1e-9)
-            for kpi in finished:
-                run.episode += 1
-                tlog.episode({
-                    **kpi, "step": run.step, "episode": run.episode,
-                    "epsilon": round(epsilon_for(i), 4), "loss": loss,
-                    "steps_per_s": round((run.step - steps_start) / elapsed, 1),
-                    "updates_per_s": round((run.learner.updates - updates_start) / elapsed, 1),
-                    "phase": "observe" if run.step < run.observe_until else "train",
-                    "actor": i, "actor_steps_per_s": round(actor_sps, 1),
-                    "actor_restarts": restarts[i]})
+            run.log_episodes(tlog, finished, epsilon_for(i), loss, actor=i,
+                             actor_steps_per_s=round(actor_sps, 1), actor_restarts=restarts[i])
             if run.step >= next_checkpoint:
                 run.checkpoint(epsilon_for(0))
                 next_checkpoint += cfg.checkpoint_every

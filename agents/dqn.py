@@ -1,6 +1,7 @@
-"""Deep Q-learning for the lanesim ego: config → networks → replay → learner → loop.
+"""Deep Q-learning for the lanesim ego: config → networks → learner → loop.
 
-Read top to bottom, in the manner of CleanRL's ``dqn.py``:
+Read top to bottom, in the manner of CleanRL's ``dqn.py`` (which, like this file,
+imports its replay buffer):
 
 1. :class:`DQNConfig` — every hyperparameter, with a one-line docstring each;
    :func:`seed_preset` gives the seed study's values.
@@ -11,30 +12,25 @@ Read top to bottom, in the manner of CleanRL's ``dqn.py``:
    their network. Either works with image-only, sensor-only or both inputs (the ego
    vector is always appended when the env provides it); ``obs="kinematics"`` puts
    an MLP on highway-env's kinematics table instead.
-3. :class:`ReplayMemory` — stores each frame once (uint8: images as they are,
-   sensor rays quantised to 1/255 of the range) per env stream and rebuilds the
-   stacks when sampling; an episode's first frame is repeated before its start,
-   as the env does at reset. Terminal and truncated transitions are kept apart:
-   the learner bootstraps through time limits, never through crashes.
-4. :class:`Learner` — Double DQN with a target network, Huber loss, gradient
+3. :class:`Learner` — Double DQN with a target network, Huber loss, gradient
    clipping; also used by the distributed trainer, so the update exists once.
-5. :func:`train` — the loop: Observing (random actions fill the memory) →
-   Training (ε-greedy, linear ε schedule) → Testing (greedy episodes) →
-   Finished, with a progress bar, a CSV row per episode, a learning-curve PNG,
-   TensorBoard scalars when tensorboard is installed, and atomic checkpoints
-   holding everything needed to resume.
+4. :func:`train` — the loop: :func:`make_env` thunks for the vector env, a
+   :class:`Collector` stepping it ε-greedily into the replay memory, Observing
+   (random actions fill the memory) → Training (ε-greedy, linear ε schedule) →
+   Testing (greedy episodes) → Finished, with a progress bar.
+
+Elsewhere: :mod:`agents.replay` — the replay memory (each frame stored once,
+stacks rebuilt when sampling; time limits bootstrap, crashes do not);
+:mod:`agents.training` — the run's bookkeeping (config resolution, resume,
+``training.csv``, TensorBoard, the learning curve); :mod:`agents.checkpoint` —
+atomic checkpoints holding everything needed to resume, and the greedy policy.
 """
 
 from __future__ import annotations
 
-import csv
-import dataclasses
-import json
 import math
 import os
 import random
-import time
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,26 +41,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-# Checkpoints live in their own module; load_policy and policy_overrides are
-# re-exported because the agent registry names them as agents.dqn:load_policy.
-from agents.checkpoint import (  # noqa: F401
-    BUNDLED_CHECKPOINT,
-    CHECKPOINT_NAME,
-    check_signature,
-    checkpoint_config,
-    load_checkpoint,
-    load_policy,
-    policy_overrides,
-    save_checkpoint,
-    space_signature,
-)
-from lanesim.atomic import atomic_open, atomic_path, write_text
+from agents.checkpoint import CHECKPOINT_NAME, load_policy, space_signature
+from agents.replay import ReplayMemory
+from agents.training import Run, TrainingLog, resolve_config, restore
 from lanesim.errors import LanesimError
 
 OBS_KINDS = ("image", "sensor", "both", "kinematics")
 COMPACT_VERSIONS = (1, 2)
 CPU = torch.device("cpu")
-
 
 # -- 1. configuration ----------------------------------------------------------
 
@@ -265,139 +249,7 @@ class QNetwork(nn.Module):
             return self.value(z) + adv - adv.mean(dim=1, keepdim=True)
         return self.head(z)
 
-
-# -- 3. replay memory ------------------------------------------------------------
-
-
-class ReplayMemory:
-    """Frames stored once per env stream; stacks rebuilt on sampling.
-
-    Slot ``i`` of a stream holds the newest frame of observation ``o_i``, the
-    ego vector, whether ``o_i`` starts an episode, and — once the next
-    observation arrived — the action, reward and end flags of ``o_i → o_{i+1}``.
-    A final observation of an episode gets a slot with no transition; the next
-    episode starts in the slot after it.
-    """
-
-    def __init__(self, capacity: int, signature: dict[str, list], streams: int = 1) -> None:
-        self.streams = streams
-        self.size = max(2, capacity // streams)
-        self.stack = {k: signature[k][0][0] for k in ("image", "sensor") if k in signature}
-        self.frames: dict[str, np.ndarray] = {}
-        if "image" in signature:
-            _, h, w = signature["image"][0]
-            self.frames["image"] = np.zeros((streams, self.size, h, w), np.uint8)
-        if "sensor" in signature:
-            self.frames["sensor"] = np.zeros((streams, self.size, signature["sensor"][0][1]),
-                                             np.uint8)
-        self.ego = (np.zeros((streams, self.size, signature["ego"][0][0]), np.float32)
-                    if "ego" in signature else None)
-        self.kinematics = (np.zeros((streams, self.size, *signature["kinematics"][0]),
-                                    np.float32) if "kinematics" in signature else None)
-        self.first = np.zeros((streams, self.size), bool)
-        self.has_transition = np.zeros((streams, self.size), bool)
-        self.action = np.zeros((streams, self.size), np.int64)
-        self.reward = np.zeros((streams, self.size), np.float32)
-        self.terminated = np.zeros((streams, self.size), bool)
-        self.written = np.zeros((streams, self.size), bool)
-        self.cursor = np.zeros(streams, np.int64)  # next slot to write
-        self.current = np.full(streams, -1, np.int64)  # slot of the latest observation
-        self.count = 0
-
-    def bytes_per_transition(self) -> float:
-        arrays = [*self.frames.values(), self.first, self.has_transition, self.action,
-                  self.reward, self.terminated, self.written]
-        if self.ego is not None:
-            arrays.append(self.ego)
-        if self.kinematics is not None:
-            arrays.append(self.kinematics)
-        return sum(a.nbytes for a in arrays) / (self.streams * self.size)
-
-    def add_observation(self, stream: int, obs: dict[str, np.ndarray], first: bool) -> None:
-        """Store the newest frame of ``obs`` (a single env's observation)."""
-        i = int(self.cursor[stream])
-        if "image" in self.frames:
-            self.frames["image"][stream, i] = obs["image"][-1]
-        if "sensor" in self.frames:
-            self.frames["sensor"][stream, i] = np.rint(obs["sensor"][-1] * 255)
-        if self.ego is not None:
-            self.ego[stream, i] = obs["ego"]
-        if self.kinematics is not None:
-            self.kinematics[stream, i] = obs["kinematics"]
-        self.first[stream, i] = first
-        self.has_transition[stream, i] = False
-        self.written[stream, i] = True
-        self.current[stream] = i
-        self.cursor[stream] = (i + 1) % self.size
-
-    def add_transition(self, stream: int, action: int, reward: float, terminated: bool,
-                       next_obs: dict[str, np.ndarray]) -> None:
-        """Record ``o → next_obs`` for the stream's latest observation, then store next_obs."""
-        i = int(self.current[stream])
-        self.action[stream, i] = action
-        self.reward[stream, i] = reward
-        self.terminated[stream, i] = terminated
-        self.add_observation(stream, next_obs, first=False)
-        self.has_transition[stream, i] = True
-        self.count = min(self.count + 1, self.streams * self.size)
-
-    def _valid(self, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
-        nxt = (index + 1) % self.size
-        # The next slot must hold o_{i+1}: written, not a new episode's start, not the
-        # slot about to be overwritten (the cursor).
-        return (self.has_transition[stream, index] & self.written[stream, nxt]
-                & ~self.first[stream, nxt] & (nxt != self.cursor[stream]))
-
-    def _stacked(self, key: str, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
-        depth = self.stack[key]
-        frames = self.frames[key]
-        # Images are stacked frame-last in memory and handed out as a (N, stack, H, W)
-        # view of that: the channels-last layout the convolutions run in, without a
-        # transposing copy of each batch.
-        images = frames.ndim == 4
-        out = np.empty((len(index), *frames.shape[2:], depth) if images
-                       else (len(index), depth, *frames.shape[2:]), frames.dtype)
-        layers = np.moveaxis(out, -1, 1) if images else out
-        idx = index.copy()
-        started = np.zeros(len(index), bool)  # reached this episode's first frame
-        for k in range(depth - 1, -1, -1):
-            layers[:, k] = frames[stream, idx]
-            started |= self.first[stream, idx]
-            back = (idx - 1) % self.size
-            # Before an episode's first frame, or where older frames were overwritten
-            # (``idx`` is the oldest slot, the cursor), the stack repeats that frame.
-            blocked = started | ~self.written[stream, back] | (idx == self.cursor[stream])
-            idx = np.where(blocked, idx, back)
-        return layers
-
-    def _obs(self, stream: np.ndarray, index: np.ndarray) -> dict[str, np.ndarray]:
-        obs = {}
-        if "image" in self.frames:
-            obs["image"] = self._stacked("image", stream, index)
-        if "sensor" in self.frames:
-            obs["sensor"] = self._stacked("sensor", stream, index).astype(np.float32) / 255.0
-        if self.ego is not None:
-            obs["ego"] = self.ego[stream, index]
-        if self.kinematics is not None:
-            obs["kinematics"] = self.kinematics[stream, index]
-        return obs
-
-    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:
-        streams = np.empty(0, np.int64)
-        index = np.empty(0, np.int64)
-        while len(index) < batch_size:
-            s = rng.integers(0, self.streams, batch_size * 2)
-            i = rng.integers(0, self.size, batch_size * 2)
-            ok = self._valid(s, i)
-            streams, index = np.concatenate([streams, s[ok]]), np.concatenate([index, i[ok]])
-        streams, index = streams[:batch_size], index[:batch_size]
-        nxt = (index + 1) % self.size
-        return {"obs": self._obs(streams, index), "next_obs": self._obs(streams, nxt),
-                "action": self.action[streams, index], "reward": self.reward[streams, index],
-                "terminated": self.terminated[streams, index]}
-
-
-# -- 4. learner --------------------------------------------------------------------
+# -- 3. learner --------------------------------------------------------------------
 
 
 def to_tensors(obs: dict[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
@@ -479,8 +331,7 @@ class Learner:
     def act(self, obs: dict[str, np.ndarray], mask: np.ndarray | None) -> np.ndarray:
         return greedy_actions(self.online, obs, mask, self.device)
 
-
-# -- 5. the training loop ----------------------------------------------------------------
+# -- 4. the training loop ----------------------------------------------------------------
 
 
 def make_env(scenario: str, overrides: dict, worker: bool = False):
@@ -581,176 +432,19 @@ class Collector:
         return finished
 
 
-class TrainingLog:
-    """``training.csv``: one row per finished episode; plus the learning curve PNG."""
-
-    FIELDS = ["step", "episode", "return", "avg_speed_kmh", "distance_m", "overtakes",
-              "lane_changes", "collisions", "reason", "epsilon", "loss", "steps_per_s",
-              "updates_per_s", "phase", "actor", "actor_steps_per_s", "actor_restarts"]
-
-    def __init__(self, folder: Path, resume: bool, resume_step: int | None = None) -> None:
-        self.path = folder / "training.csv"
-        self.folder = folder
-        if not resume or not self.path.exists():
-            with self.path.open("w", newline="") as f:
-                csv.DictWriter(f, fieldnames=self.FIELDS).writeheader()
-        else:
-            self._rewrite(resume_step)
-        self.tb = None
-        try:  # TensorBoard is optional
-            from torch.utils.tensorboard import SummaryWriter
-
-            self.tb = SummaryWriter(str(folder / "tensorboard"))
-        except Exception:
-            self.tb = None
-        self.recent: deque = deque(maxlen=20)
-
-    def _rewrite(self, resume_step: int | None) -> None:
-        """Before a resumed run appends: drop the rows logged after the checkpoint it
-        resumes from (those episodes are run again, and would appear twice), and
-        give a log written by an older lanesim today's columns."""
-        with self.path.open(newline="") as f:
-            reader = csv.DictReader(f)
-            fields = reader.fieldnames
-            rows = list(reader)
-        kept = [r for r in rows if resume_step is None or not r.get("step")
-                or int(float(r["step"])) <= resume_step]
-        if fields == self.FIELDS and len(kept) == len(rows):
-            return
-        with atomic_open(self.path, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(kept)
-
-    def episode(self, row: dict) -> None:
-        with self.path.open("a", newline="") as f:
-            csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore").writerow(row)
-        self.recent.append(row)
-        if self.tb is not None:
-            n = len(self.recent)
-            for key in ("avg_speed_kmh", "overtakes", "lane_changes", "return"):
-                self.tb.add_scalar(f"last{n}/{key}", sum(r[key] for r in self.recent) / n,
-                                   row["step"])
-
-    def plot(self) -> Path | None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        import pandas as pd
-
-        df = pd.read_csv(self.path)
-        df = df[df["phase"].isin(("observe", "train"))]
-        if df.empty:
-            return None
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-        for ax, key, label in zip(axes, ("return", "avg_speed_kmh", "lane_changes"),
-                                  ("episode return", "mean speed (km/h)", "lane changes"),
-                                  strict=True):
-            ax.plot(df["step"], df[key], ".", alpha=0.3, color="tab:blue")
-            ax.plot(df["step"], df[key].rolling(20, min_periods=1).mean(), color="tab:red",
-                    label="mean of last 20")
-            ax.set_xlabel("environment steps")
-            ax.set_ylabel(label)
-            ax.grid(alpha=0.3)
-        axes[0].legend()
-        fig.tight_layout()
-        path = self.folder / "learning_curve.png"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110)
-        plt.close(fig)
-        return path
-
-
-@dataclass
-class Run:
-    """A training run's learner and counters, fresh or restored from a checkpoint."""
-
-    cfg: DQNConfig
-    learner: Learner
-    signature: dict
-    n_actions: int
-    rng: np.random.Generator
-    step: int = 0
-    episode: int = 0
-    observe_until: int = 0
-    ckpt_path: Path = Path()
-
-    def checkpoint(self, epsilon: float) -> Path:
-        return save_checkpoint(self.ckpt_path, self.learner, self.cfg, self.signature,
-                               self.step, self.episode, epsilon, self.rng, self.n_actions)
-
-    def maybe_update(self, memory: ReplayMemory, new_steps: int) -> float | None:
-        """The learner's share of work for ``new_steps`` env steps: updates, target copies."""
-        loss = None
-        cfg = self.cfg
-        before, self.step = self.step, self.step + new_steps
-        if self.step < self.observe_until:
-            return None
-        updates = self.step // cfg.train_frequency - max(before, self.observe_until) \
-            // cfg.train_frequency
-        for _ in range(updates if memory.count >= cfg.batch_size else 0):
-            loss = self.learner.update(memory.sample(cfg.batch_size, self.rng))
-        if self.step // cfg.target_update_steps > before // cfg.target_update_steps:
-            self.learner.sync_target()
-        return loss
-
-
 def start_run(cfg: DQNConfig, out: Path, observation_space: gym.spaces.Dict, n_actions: int,
               resume: bool, init_from: str | None, log) -> Run:
     """A new run, a resumed one (everything restored but the replay memory), or one
     whose weights start from another checkpoint (transfer learning)."""
     torch.set_num_threads(learner_threads(cfg))
     signature = space_signature(observation_space)
-    ckpt_path = out / CHECKPOINT_NAME
     run = Run(cfg, Learner(cfg, signature, n_actions), signature, n_actions,
               np.random.default_rng(cfg.seed), observe_until=cfg.learning_starts,
-              ckpt_path=ckpt_path)
+              ckpt_path=out / CHECKPOINT_NAME)
     random.seed(cfg.seed)
     torch.manual_seed(cfg.seed)
-    if resume:
-        state = load_checkpoint(ckpt_path)
-        check_signature(state, observation_space, str(ckpt_path))
-        learner = run.learner
-        learner.online.load_state_dict(state["online"])
-        learner.target.load_state_dict(state["target"])
-        learner.optimizer.load_state_dict(state["optimizer"])
-        learner.updates = state["updates"]
-        run.step, run.episode = state["step"], state["episode"]
-        run.rng.bit_generator.state = state["rng"]["numpy"]
-        random.setstate(state["rng"]["python"])
-        torch.set_rng_state(state["rng"]["torch"])
-        # The replay memory is not in the checkpoint (it would be hundreds of MB):
-        # refill part of it (acting at ε = 1, as any observing phase) before updating again.
-        run.observe_until = run.step + min(cfg.learning_starts, 2_000)
-    elif init_from:
-        init = load_checkpoint(init_from)
-        check_signature(init, observation_space, str(init_from))
-        try:
-            missing = run.learner.online.load_state_dict(init["online"], strict=False)
-        except RuntimeError:  # same names, other shapes: another network
-            raise LanesimError(init_from, "its network does not fit this run's",
-                               "train with the same --arch as the checkpoint") from None
-        run.learner.sync_target()
-        log(f"initialised from {init['path']} (not loaded: {missing.missing_keys or 'none'})")
+    restore(run, observation_space, resume, init_from, log)
     return run
-
-
-def resolve_config(cfg: DQNConfig, out: Path, resume: bool,
-                   init_from: str | None = None) -> DQNConfig:
-    """On resume the saved config wins (only a larger step budget is taken); a run
-    initialised from a checkpoint takes that checkpoint's network revision."""
-    cfg.validate()
-    if resume:
-        saved = checkpoint_config(load_checkpoint(out / CHECKPOINT_NAME))
-        cfg = dataclasses.replace(saved, total_steps=max(cfg.total_steps, saved.total_steps))
-    elif init_from:
-        source = checkpoint_config(load_checkpoint(init_from))
-        if source.arch == cfg.arch:
-            cfg = dataclasses.replace(cfg, net_version=source.net_version)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2))
-    return cfg
 
 
 def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None = None,
@@ -780,26 +474,19 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
             new_loss = run.maybe_update(memory, cfg.num_envs)
             loss = loss if new_loss is None else new_loss
 
-        t_start, steps_start, updates_start = time.perf_counter(), run.step, run.learner.updates
+        run.start_clock()
         bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
-                   desc="Observing" if run.step < run.observe_until else "Training")
+                   desc="Observing" if run.observing else "Training")
         while run.step < cfg.total_steps:
-            epsilon = 1.0 if run.step < run.observe_until else linear_epsilon(cfg, run.step)
+            epsilon = 1.0 if run.observing else linear_epsilon(cfg, run.step)
             finished = collector.step(run.learner.online, epsilon, while_stepping=learn)
             bar.update(cfg.num_envs)
-            if run.step >= run.observe_until:
+            if not run.observing:
                 bar.set_description("Training")
-            elapsed = max(time.perf_counter() - t_start, 1e-9)
-            for kpi in finished:
-                run.episode += 1
-                tlog.episode({
-                    **kpi, "step": run.step, "episode": run.episode,
-                    "epsilon": round(epsilon, 4), "loss": loss,
-                    "steps_per_s": round((run.step - steps_start) / elapsed, 1),
-                    "updates_per_s": round((run.learner.updates - updates_start) / elapsed, 1),
-                    "phase": "observe" if run.step < run.observe_until else "train",
-                    "actor": kpi["stream"]})
-                bar.set_postfix(speed_kmh=f"{kpi['avg_speed_kmh']:.1f}", eps=f"{epsilon:.2f}")
+            run.log_episodes(tlog, finished, epsilon, loss)
+            if finished:
+                bar.set_postfix(speed_kmh=f"{finished[-1]['avg_speed_kmh']:.1f}",
+                                eps=f"{epsilon:.2f}")
             if run.step % cfg.checkpoint_every < cfg.num_envs:
                 run.checkpoint(epsilon)
             if on_step is not None:

@@ -25,7 +25,7 @@ AGENTS = {
     "sumo": ("agents.baselines:SumoDriver", "sumo"),
     "keep_lane": ("agents.baselines:KeepLane", "sumo_keep_lane"),
     "random": ("agents.baselines:RandomPolicy", "agent"),
-    "dqn": ("agents.dqn:load_policy", "agent"),
+    "dqn": ("agents.checkpoint:load_policy", "agent"),
 }
 
 
@@ -89,7 +89,7 @@ def agent_overrides(spec: str) -> dict:
     name, arg = parse_spec(spec)
     if name != "dqn":
         return {}
-    from agents.dqn import policy_overrides
+    from agents.checkpoint import policy_overrides
 
     return policy_overrides(arg)
 

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from agents.checkpoint import load_policy
 from agents.distributed import DistributedConfig, train_distributed
-from agents.dqn import DQNConfig, load_policy, scenario_overrides, train
+from agents.dqn import DQNConfig, scenario_overrides, train
 from lanesim.env import HighwayEnv
 from lanesim.runner import run_episode
 

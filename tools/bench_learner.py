@@ -25,7 +25,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from agents.dqn import DQNConfig, Learner, ReplayMemory
+from agents.dqn import DQNConfig, Learner
+from agents.replay import ReplayMemory
 
 SIGNATURES = {
     "image+sensor": {"image": [[4, 80, 80], "uint8"], "sensor": [[4, 360], "float32"],

@@ -28,16 +28,16 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from agents.checkpoint import space_signature
 from agents.dqn import (
     Collector,
     DQNConfig,
-    ReplayMemory,
     make_env,
     make_vector_env,
     scenario_overrides,
-    space_signature,
     train,
 )
+from agents.replay import ReplayMemory
 
 INPUTS = {"image+sensor": "both", "sensor": "sensor"}
 

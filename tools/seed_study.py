@@ -16,7 +16,8 @@ import math
 import statistics
 from pathlib import Path
 
-from agents.dqn import load_policy, scenario_overrides, train
+from agents.checkpoint import load_policy
+from agents.dqn import scenario_overrides, train
 from lanesim.env import HighwayEnv
 from lanesim.runner import run_episode
 from tools.train_bundled import CONFIG

@@ -12,7 +12,8 @@ import argparse
 import shutil
 from pathlib import Path
 
-from agents.dqn import BUNDLED_CHECKPOINT, DQNConfig, train
+from agents.checkpoint import BUNDLED_CHECKPOINT
+from agents.dqn import DQNConfig, train
 
 CONFIG = DQNConfig(
     scenario="highway3/dense", obs="sensor", arch="compact", total_steps=150_000,

@@ -169,7 +169,7 @@ def checkpoint_hashes(agents: tuple[str, ...]) -> dict[str, str]:
             continue
         path = Path(arg)
         if path.is_dir():
-            from agents.dqn import CHECKPOINT_NAME
+            from agents.checkpoint import CHECKPOINT_NAME
 
             path = path / CHECKPOINT_NAME
         if path.is_file():

@@ -99,7 +99,8 @@ def _check_fit(cfg, init_from: str | None) -> None:
     Training writes ``config.json`` and ``training.csv`` as it starts; a scenario
     or checkpoint mistake found only then would leave them behind half a run.
     """
-    from agents.dqn import check_signature, load_checkpoint, scenario_overrides
+    from agents.checkpoint import check_signature, load_checkpoint
+    from agents.dqn import scenario_overrides
     from lanesim.env import HighwayEnv
 
     env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))  # SUMO does not start

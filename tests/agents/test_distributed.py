@@ -12,8 +12,9 @@ import time
 import pandas as pd
 import pytest
 
+from agents.checkpoint import load_checkpoint
 from agents.distributed import EventRecorder, actor_epsilon, replay_events
-from agents.dqn import ReplayMemory, load_checkpoint
+from agents.replay import ReplayMemory
 from lanesim.cli import main
 
 pytest.importorskip("ray")

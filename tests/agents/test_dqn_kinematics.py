@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from agents.dqn import DQNConfig, load_checkpoint, make_network, train
+from agents.checkpoint import load_checkpoint
+from agents.dqn import DQNConfig, make_network, train
 from lanesim.env import HighwayEnv
 from tests.roads import short_highway3_scenario
 

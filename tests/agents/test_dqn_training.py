@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from agents.dqn import DQNConfig, load_checkpoint, train
+from agents.checkpoint import load_checkpoint
+from agents.dqn import DQNConfig, train
 from lanesim.cli import main
 from tests.roads import short_highway3_scenario
 

@@ -7,7 +7,8 @@ import pytest
 import torch
 from torch import nn
 
-from agents.dqn import DQNConfig, ReplayMemory, double_dqn_targets, linear_epsilon
+from agents.dqn import DQNConfig, double_dqn_targets, linear_epsilon
+from agents.replay import ReplayMemory
 
 SIG = {"image": [[3, 2, 2], "uint8"], "sensor": [[3, 4], "float32"], "ego": [[2], "float32"]}
 
@@ -97,7 +98,7 @@ def test_linear_epsilon_schedule():
 
 
 def test_training_log_from_an_older_version_gets_the_new_columns(tmp_path):
-    from agents.dqn import TrainingLog
+    from agents.training import TrainingLog
 
     (tmp_path / "training.csv").write_text("step,episode,return\n10,1,5.0\n")
     log = TrainingLog(tmp_path, resume=True)

@@ -217,7 +217,7 @@ def test_gui_without_a_display_is_one_line_at_once(tmp_path, run_cli, monkeypatc
 
 
 def test_train_checks_fit_before_writing(tmp_path, run_cli):
-    from agents.dqn import BUNDLED_CHECKPOINT
+    from agents.checkpoint import BUNDLED_CHECKPOINT
 
     out = tmp_path / "train"
     # The bundled model reads the sensor; an image-only run cannot start from it.

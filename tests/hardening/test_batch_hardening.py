@@ -240,7 +240,7 @@ def test_a_folder_an_older_demo_made_starts_over(tmp_path):
 def test_resume_with_a_changed_checkpoint_is_refused(tmp_path, run_cli):
     import torch
 
-    from agents.dqn import BUNDLED_CHECKPOINT
+    from agents.checkpoint import BUNDLED_CHECKPOINT
 
     model = tmp_path / "model.pt"
     shutil.copyfile(BUNDLED_CHECKPOINT, model)

@@ -1,0 +1,143 @@
+"""The DQN replay memory: each frame stored once, stacks rebuilt when sampling.
+
+Frames are kept per env stream as uint8 (images as they are, sensor rays
+quantised to 1/255 of the range); a sampled observation's stack is rebuilt from
+the frames before it, and an episode's first frame is repeated before its start,
+as the env does at reset. Terminal and truncated transitions are kept apart:
+the learner bootstraps through time limits, never through crashes. Both the
+single-process trainer and the distributed learner (one stream per actor) use it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+class ReplayMemory:
+    """Frames stored once per env stream; stacks rebuilt on sampling.
+
+    Slot ``i`` of a stream holds the newest frame of observation ``o_i``, the
+    ego vector, whether ``o_i`` starts an episode, and — once the next
+    observation arrived — the action, reward and end flags of ``o_i → o_{i+1}``.
+    A final observation of an episode gets a slot with no transition; the next
+    episode starts in the slot after it.
+    """
+
+    def __init__(self, capacity: int, signature: dict[str, list], streams: int = 1) -> None:
+        self.streams = streams
+        self.size = max(2, capacity // streams)
+        self.stack = {k: signature[k][0][0] for k in ("image", "sensor") if k in signature}
+        self.frames: dict[str, np.ndarray] = {}
+        if "image" in signature:
+            _, h, w = signature["image"][0]
+            self.frames["image"] = np.zeros((streams, self.size, h, w), np.uint8)
+        if "sensor" in signature:
+            self.frames["sensor"] = np.zeros((streams, self.size, signature["sensor"][0][1]),
+                                             np.uint8)
+        self.ego = (np.zeros((streams, self.size, signature["ego"][0][0]), np.float32)
+                    if "ego" in signature else None)
+        self.kinematics = (np.zeros((streams, self.size, *signature["kinematics"][0]),
+                                    np.float32) if "kinematics" in signature else None)
+        self.first = np.zeros((streams, self.size), bool)
+        self.has_transition = np.zeros((streams, self.size), bool)
+        self.action = np.zeros((streams, self.size), np.int64)
+        self.reward = np.zeros((streams, self.size), np.float32)
+        self.terminated = np.zeros((streams, self.size), bool)
+        self.written = np.zeros((streams, self.size), bool)
+        self.cursor = np.zeros(streams, np.int64)  # next slot to write
+        self.current = np.full(streams, -1, np.int64)  # slot of the latest observation
+        self.count = 0
+
+    def bytes_per_transition(self) -> float:
+        arrays = [*self.frames.values(), self.first, self.has_transition, self.action,
+                  self.reward, self.terminated, self.written]
+        if self.ego is not None:
+            arrays.append(self.ego)
+        if self.kinematics is not None:
+            arrays.append(self.kinematics)
+        return sum(a.nbytes for a in arrays) / (self.streams * self.size)
+
+    def add_observation(self, stream: int, obs: dict[str, np.ndarray], first: bool) -> None:
+        """Store the newest frame of ``obs`` (a single env's observation)."""
+        i = int(self.cursor[stream])
+        if "image" in self.frames:
+            self.frames["image"][stream, i] = obs["image"][-1]
+        if "sensor" in self.frames:
+            self.frames["sensor"][stream, i] = np.rint(obs["sensor"][-1] * 255)
+        if self.ego is not None:
+            self.ego[stream, i] = obs["ego"]
+        if self.kinematics is not None:
+            self.kinematics[stream, i] = obs["kinematics"]
+        self.first[stream, i] = first
+        self.has_transition[stream, i] = False
+        self.written[stream, i] = True
+        self.current[stream] = i
+        self.cursor[stream] = (i + 1) % self.size
+
+    def add_transition(self, stream: int, action: int, reward: float, terminated: bool,
+                       next_obs: dict[str, np.ndarray]) -> None:
+        """Record ``o → next_obs`` for the stream's latest observation, then store next_obs."""
+        i = int(self.current[stream])
+        self.action[stream, i] = action
+        self.reward[stream, i] = reward
+        self.terminated[stream, i] = terminated
+        self.add_observation(stream, next_obs, first=False)
+        self.has_transition[stream, i] = True
+        self.count = min(self.count + 1, self.streams * self.size)
+
+    def _valid(self, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
+        nxt = (index + 1) % self.size
+        # The next slot must hold o_{i+1}: written, not a new episode's start, not the
+        # slot about to be overwritten (the cursor).
+        return (self.has_transition[stream, index] & self.written[stream, nxt]
+                & ~self.first[stream, nxt] & (nxt != self.cursor[stream]))
+
+    def _stacked(self, key: str, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
+        depth = self.stack[key]
+        frames = self.frames[key]
+        # Images are stacked frame-last in memory and handed out as a (N, stack, H, W)
+        # view of that: the channels-last layout the convolutions run in, without a
+        # transposing copy of each batch.
+        images = frames.ndim == 4
+        out = np.empty((len(index), *frames.shape[2:], depth) if images
+                       else (len(index), depth, *frames.shape[2:]), frames.dtype)
+        layers = np.moveaxis(out, -1, 1) if images else out
+        idx = index.copy()
+        started = np.zeros(len(index), bool)  # reached this episode's first frame
+        for k in range(depth - 1, -1, -1):
+            layers[:, k] = frames[stream, idx]
+            started |= self.first[stream, idx]
+            back = (idx - 1) % self.size
+            # Before an episode's first frame, or where older frames were overwritten
+            # (``idx`` is the oldest slot, the cursor), the stack repeats that frame.
+            blocked = started | ~self.written[stream, back] | (idx == self.cursor[stream])
+            idx = np.where(blocked, idx, back)
+        return layers
+
+    def _obs(self, stream: np.ndarray, index: np.ndarray) -> dict[str, np.ndarray]:
+        obs = {}
+        if "image" in self.frames:
+            obs["image"] = self._stacked("image", stream, index)
+        if "sensor" in self.frames:
+            obs["sensor"] = self._stacked("sensor", stream, index).astype(np.float32) / 255.0
+        if self.ego is not None:
+            obs["ego"] = self.ego[stream, index]
+        if self.kinematics is not None:
+            obs["kinematics"] = self.kinematics[stream, index]
+        return obs
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:
+        streams = np.empty(0, np.int64)
+        index = np.empty(0, np.int64)
+        while len(index) < batch_size:
+            s = rng.integers(0, self.streams, batch_size * 2)
+            i = rng.integers(0, self.size, batch_size * 2)
+            ok = self._valid(s, i)
+            streams, index = np.concatenate([streams, s[ok]]), np.concatenate([index, i[ok]])
+        streams, index = streams[:batch_size], index[:batch_size]
+        nxt = (index + 1) % self.size
+        return {"obs": self._obs(streams, index), "next_obs": self._obs(streams, nxt),
+                "action": self.action[streams, index], "reward": self.reward[streams, index],
+                "terminated": self.terminated[streams, index]}
