@@ -19,20 +19,22 @@ import numpy as np
 import lanesim
 from lanesim.atomic import atomic_open, atomic_path
 from lanesim.env import HighwayEnv
+from lanesim.lanes.monitor import KPI_COLUMNS as LANE_DETECTION_COLUMNS
+from lanesim.rewards import TERMS
 
-#: The KPI columns, in the order they are written (DESIGN.md §5).
+#: The KPI columns, in the order they are written (DESIGN.md §5). The reward
+#: columns follow the reward terms and the lane-detection ones the lane monitor
+#: (empty unless [observation] lane_detection = true), so a new term or
+#: detection KPI gets its column; a row with a column not listed here is refused.
 KEY_COLUMNS = ["scenario", "agent", "seed", "episode"]
 COLUMNS = KEY_COLUMNS + [
     "avg_speed_mps", "avg_speed_kmh", "distance_m", "overtakes", "overtaken_by",
     "lane_changes", "lane_changes_per_km", "collisions", "min_ttc_s", "reason", "steps",
-    "sim_time_s", "return", "reward_speed", "reward_collision", "reward_lane_change",
-    "reward_lane_centre", "reward_refused", "safety", "sumo_seed", "wall_time_s",
-    "sumo_version", "lanesim_version",
-    # With [observation] lane_detection = true (lanesim.lanes.monitor.KPI_COLUMNS); else empty.
-    "lane_detection_accuracy", "lane_detection_fp_rate", "lane_detection_fn_rate",
-    "lane_detection_ego_lane_accuracy", "lane_detection_offset_error_m", "lane_detection_ms",
-    "message",
+    "sim_time_s", "return", *(f"reward_{term}" for term in TERMS),
+    "safety", "sumo_seed", "wall_time_s", "sumo_version", "lanesim_version",
+    *LANE_DETECTION_COLUMNS, "message",
 ]
+_COLUMN_SET = frozenset(COLUMNS)
 MAX_EPISODES_PER_SEED = 1000
 
 
@@ -116,15 +118,25 @@ class EpisodeLog:
         if len(kept) == len(rows):
             return 0
         with atomic_open(self.path, "w", newline="") as f:
+            # These rows were read back from the file: a column an older lanesim wrote
+            # and this one no longer has is left out of the rewrite.
             writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
             writer.writeheader()
             writer.writerows(kept)
         return len(rows) - len(kept)
 
     def append(self, rows: Iterable[dict[str, Any]]) -> None:
+        """Write ``rows`` and flush them to disk; a row with a column that is not in
+        :data:`COLUMNS` raises ValueError before anything is written."""
+        rows = list(rows)
+        for row in rows:
+            unknown = [key for key in row if key not in _COLUMN_SET]
+            if unknown:
+                raise ValueError(f"episodes.csv has no column for {', '.join(unknown)} "
+                                 "(add it to lanesim.runner.COLUMNS)")
         new = not self.path.exists() or self.path.stat().st_size == 0
         with self.path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+            writer = csv.DictWriter(f, fieldnames=COLUMNS)
             if new:
                 writer.writeheader()
             for row in rows:
