@@ -1,7 +1,9 @@
 """Run a policy through episodes and collect their KPI rows.
 
-One function drives one episode (``run_episode``); the ``run`` CLI, the batch
-runner and evaluation all use it, so a KPI row means the same everywhere. Rows
+One loop drives an episode (:func:`decisions`); :func:`run_episode` turns it
+into a KPI row for the ``run`` CLI, the batch runner and evaluation, so a KPI
+row means the same everywhere, and :func:`scenario_frames` into scored
+lane-detection frames for ``lanesim detect`` and ``tools/bench_lanes.py``. Rows
 are appended to ``episodes.csv`` and flushed as each episode finishes, so a
 crash loses nothing that finished.
 """
@@ -10,7 +12,8 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +23,9 @@ import lanesim
 from lanesim.atomic import atomic_open, atomic_path
 from lanesim.env import HighwayEnv
 from lanesim.lanes.monitor import KPI_COLUMNS as LANE_DETECTION_COLUMNS
+from lanesim.lanes.monitor import LaneMonitor
 from lanesim.rewards import TERMS
+from lanesim.seeds import episode_seed
 
 #: The KPI columns, in the order they are written (DESIGN.md §5). The reward
 #: columns follow the reward terms and the lane-detection ones the lane monitor
@@ -35,34 +40,83 @@ COLUMNS = KEY_COLUMNS + [
     *LANE_DETECTION_COLUMNS, "message",
 ]
 _COLUMN_SET = frozenset(COLUMNS)
-MAX_EPISODES_PER_SEED = 1000
 
 
-def episode_seed(seed: int, episode: int) -> int:
-    """The SUMO seed of episode ``episode`` of seed ``seed`` (distinct for each pair)."""
-    return seed * MAX_EPISODES_PER_SEED + episode
+def decisions(env: HighwayEnv, policy, seed: int, episode: int) -> Iterator[dict[str, Any]]:
+    """Drive one episode of ``policy``; yield ``info`` after the reset and after each step.
+
+    The episode's SUMO seed is :func:`~lanesim.seeds.episode_seed` of the pair; the
+    generator ends with the step that terminates or truncates the episode.
+    """
+    sumo_seed = episode_seed(seed, episode)
+    policy.reset(sumo_seed)
+    obs, info = env.reset(seed=sumo_seed)
+    yield info
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
+        yield info
+        if terminated or truncated:
+            return
 
 
 def run_episode(env: HighwayEnv, policy, seed: int, episode: int,
                 frames: list[np.ndarray] | None = None) -> dict[str, Any]:
     """Drive one episode; return its KPI row. Rendered frames go into ``frames``."""
-    sumo_seed = episode_seed(seed, episode)
-    policy.reset(sumo_seed)
-    obs, info = env.reset(seed=sumo_seed)
-    if frames is not None:
-        frames.append(env.video_frame())
-    while True:
-        action = policy.act(obs, info)
-        obs, _, terminated, truncated, info = env.step(action)
+    for info in decisions(env, policy, seed, episode):
         if frames is not None:
             frames.append(env.video_frame())
-        if terminated or truncated:
-            break
-    kpi = dict(info["kpi"])
+        last = info
+    kpi = dict(last["kpi"])
     kpi["sumo_seed"] = kpi.pop("seed")
     row = {"scenario": kpi.pop("scenario"), "agent": policy.name, "seed": seed,
            "episode": episode, **kpi, "message": ""}
     return row
+
+
+@dataclass
+class ScoredFrame:
+    """One decision's frame, what was detected on it and how well."""
+
+    index: int
+    episode: int
+    time_s: float
+    road_id: str
+    frame: np.ndarray
+    monitor: LaneMonitor  # holding this frame's detection, truth and score
+
+
+def scenario_frames(scenario: str, frames: int, agent: str = "sumo", seed: int = 0,
+                    augment: str = "none", tolerance_m: float = 0.5) -> Iterator[ScoredFrame]:
+    """Drive ``scenario`` and yield ``frames`` scored decisions (episodes restart as needed).
+
+    Detection runs beside the agent, not inside its observation, so any agent
+    (a DQN trained without the detection features too) can drive.
+    """
+    from lanesim.augment import preset
+    from lanesim.lanes.score import ScoreConfig
+    from lanesim.registry import agent_overrides, ego_driver_for, make_agent
+    from lanesim.render import RenderOptions
+
+    scoring = ScoreConfig(tolerance_m=tolerance_m)
+    env = HighwayEnv(scenario, ego_driver=ego_driver_for(agent), overrides=agent_overrides(agent),
+                     render_options=RenderOptions(augment=preset(augment, seed)))
+    try:
+        policy = make_agent(agent, env.observation_space)
+        monitor = LaneMonitor(env.network, env.renderer, scoring=scoring)
+        index, episode = 0, 0
+        while index < frames:
+            for info in decisions(env, policy, seed, episode):
+                ego = env.ego_state
+                frame = env.frame()
+                monitor.observe(frame, ego)
+                yield ScoredFrame(index, episode, float(info["time_s"]), ego.road_id, frame,
+                                  monitor)
+                index += 1
+                if index == frames:
+                    return
+            episode += 1
+    finally:
+        env.close()
 
 
 def error_row(scenario: str, agent: str, seed: int, episode: int, message: str) -> dict[str, Any]:

@@ -27,9 +27,9 @@ import cv2
 import numpy as np
 
 from lanesim.cli.common import format_table
-from lanesim.cli.detect import scenario_frames
 from lanesim.lanes.birdseye import BirdsEyeDetector
 from lanesim.lanes.score import summarise
+from lanesim.runner import scenario_frames
 
 SCENARIOS = ["highway3/dense", "highway4_curved/default", "onramp/default", "lanedrop/default"]
 CONDITIONS = {"clean": "none", "augmented": "all"}

@@ -36,7 +36,7 @@ from typing import Any
 from lanesim import config
 from lanesim.config import option
 from lanesim.errors import LanesimError
-from lanesim.runner import MAX_EPISODES_PER_SEED
+from lanesim.seeds import MAX_EPISODES_PER_SEED
 
 #: Seeds above this would overflow SUMO's 32-bit seed once episodes are folded in.
 MAX_SEED = 2_000_000

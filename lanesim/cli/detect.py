@@ -26,7 +26,7 @@ import re
 import sys
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -92,67 +92,13 @@ def source_kind(source: str) -> str:
     return "image"  # whatever else it is, reading it will tell
 
 
-# -- scenario frames ----------------------------------------------------------
-
-
-@dataclass
-class ScoredFrame:
-    """One decision's frame, what was detected on it and how well."""
-
-    index: int
-    episode: int
-    time_s: float
-    road_id: str
-    frame: np.ndarray
-    monitor: object  # the LaneMonitor holding this frame's detection, truth and score
-
-
-def scenario_frames(scenario: str, frames: int, agent: str = "sumo", seed: int = 0,
-                    augment: str = "none", tolerance_m: float = 0.5) -> Iterator[ScoredFrame]:
-    """Drive ``scenario`` and yield ``frames`` scored decisions (episodes restart as needed).
-
-    Detection runs beside the agent, not inside its observation, so any agent
-    (a DQN trained without the detection features too) can drive.
-    """
-    from lanesim.augment import preset
-    from lanesim.env import HighwayEnv
-    from lanesim.lanes.monitor import LaneMonitor
-    from lanesim.lanes.score import ScoreConfig
-    from lanesim.registry import agent_overrides, ego_driver_for, make_agent
-    from lanesim.render import RenderOptions
-    from lanesim.runner import episode_seed
-
-    scoring = ScoreConfig(tolerance_m=tolerance_m)
-    env = HighwayEnv(scenario, ego_driver=ego_driver_for(agent), overrides=agent_overrides(agent),
-                     render_options=RenderOptions(augment=preset(augment, seed)))
-    try:
-        policy = make_agent(agent, env.observation_space)
-        monitor = LaneMonitor(env.network, env.renderer, scoring=scoring)
-        episode, done = 0, True
-        for index in range(frames):
-            if done:
-                obs, info = env.reset(seed=episode_seed(seed, episode))
-                policy.reset(episode_seed(seed, episode))
-                episode += 1
-                done = False
-            else:
-                obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
-                done = terminated or truncated
-            ego = env.ego_state
-            frame = env.frame()
-            monitor.observe(frame, ego)
-            yield ScoredFrame(index, episode - 1, float(info["time_s"]), ego.road_id, frame,
-                              monitor)
-    finally:
-        env.close()
-
-
 def _main_scenario(options: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from lanesim.augment import preset
     from lanesim.lanes.score import summarise
     from lanesim.registry import parse_spec
+    from lanesim.runner import scenario_frames
     from lanesim.scenario import load_scenario
 
     # Mistakes fail before anything is written or run.

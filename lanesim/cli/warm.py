@@ -32,7 +32,7 @@ def add_parser(sub) -> None:
 
 def main(options: argparse.Namespace) -> int:
     from lanesim.env import HighwayEnv
-    from lanesim.runner import episode_seed
+    from lanesim.seeds import episode_seed
     from lanesim.warmstate import cache_root
 
     sumo_seeds = None

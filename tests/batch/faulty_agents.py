@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from lanesim.actions import Action
-from lanesim.runner import episode_seed
+from lanesim.seeds import episode_seed
 
 FAILING_SEED = 1
 MESSAGE = "deliberate failure for the batch tests"

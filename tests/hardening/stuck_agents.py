@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from lanesim.actions import Action
-from lanesim.runner import episode_seed
+from lanesim.seeds import episode_seed
 
 STUCK_SEED = 1
 
