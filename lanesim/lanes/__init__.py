@@ -4,6 +4,10 @@
   Hough) plus grouping and polynomial fits on ego-centred heading-up frames:
   :class:`BirdsEyeDetector` → :class:`LaneDetection` (boundaries in pixels and
   ego-frame metres, lane count, ego lane index, offset, confidence);
+- :mod:`~lanesim.lanes.frontend` — the seed's front end both detectors share
+  (blur, Canny, ROI, Hough; :class:`~lanesim.lanes.frontend.FrontEndConfig`);
+- :mod:`~lanesim.lanes.grouping` — the bird's-eye detector's sliding-window
+  grouping of marking points into boundaries;
 - :mod:`~lanesim.lanes.truth` — the network's painted boundaries projected with
   the renderer's own transform (:class:`LaneTruth`);
 - :mod:`~lanesim.lanes.score` — TuSimple-style scoring in metres

@@ -16,14 +16,15 @@ The seed pipeline, in order, every number in :class:`BirdsEyeConfig`:
    ``max_angle_deg`` of the frame's vertical: the frame is heading-up, so the
    road runs up it. Each segment is moved sideways onto the paint's centre
    (its brightest pixel, to a fraction of a pixel);
-6. **grouping**: the segments are sampled into points one row apart; column
-   histograms of the points near the ego's row (then nearer the top and
-   bottom, for lines that do not reach the ego) give seeds, and a sliding
-   window per seed climbs up and down the frame band by band — the search of
-   the "advanced lane finding" pipelines, run on Hough points. A window goes
-   where its line's last two windows point, or, after a gap (dashes, a vehicle
-   on the paint), along the road's lean learnt from the strongest line. Searches
-   that ran along the same line, also across a long gap, are joined;
+6. **grouping** (:mod:`~lanesim.lanes.grouping`): the segments are sampled into
+   points one row apart; column histograms of the points near the ego's row
+   (then nearer the top and bottom, for lines that do not reach the ego) give
+   seeds, and a sliding window per seed climbs up and down the frame band by
+   band — the search of the "advanced lane finding" pipelines, run on Hough
+   points. A window goes where its line's last two windows point, or, after a
+   gap (dashes, a vehicle on the paint), along the road's lean learnt from the
+   strongest line. Searches that ran along the same line, also across a long
+   gap, are joined;
 7. **fit**: each group's ``u(v)``: the best-supported line gets its own
    polynomial (quadratic; a straight line when short), refitted on the points
    within ``inlier_px`` — a quadratic follows the bundled roads' 400 m curves
@@ -48,23 +49,27 @@ import cv2
 import numpy as np
 
 from lanesim.errors import LanesimError
+from lanesim.lanes.frontend import (
+    FrontEndConfig,
+    blurred_gray,
+    hough_segments,
+    roi_mask,
+    roi_polygon_px,
+)
+from lanesim.lanes.grouping import group_points
 from lanesim.lanes.types import DetectedBoundary, LaneDetection, ego_lane
 
 
 @dataclass(frozen=True)
-class BirdsEyeConfig:
-    """Every parameter of the bird's-eye detector (defaults fit lanesim's 320 px frames)."""
+class BirdsEyeConfig(FrontEndConfig):
+    """Every parameter of the bird's-eye detector (defaults fit lanesim's 320 px frames).
+
+    Blur, Canny, the region of interest (the whole frame) and the Hough votes
+    come from :class:`~lanesim.lanes.frontend.FrontEndConfig`.
+    """
 
     metres_per_pixel: float = 0.3125
     """Scale of the frames (the renderer's): turns pixels into metres."""
-    blur_kernel_px: int = 5
-    """Gaussian blur kernel side (odd)."""
-    canny_low: float = 50.0
-    """Canny hysteresis: lower threshold."""
-    canny_high: float = 150.0
-    """Canny hysteresis: upper threshold."""
-    roi: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
-    """Region of interest: polygon vertices as fractions (u / W, v / H) of the frame."""
     ego_mask_m: tuple[float, float] = (5.5, 2.4)
     """(length, width) of the box around the ego's centre left out; (0, 0) keeps it."""
     marking_filter: bool = True
@@ -76,12 +81,6 @@ class BirdsEyeConfig:
     both_paint_edges: bool = False
     """Keep the edges on both sides of the paint, not just its left side: a little more
     robust on worn paint, but twice the Hough work (one edge places a line as well)."""
-    hough_rho_px: float = 2.0
-    """Hough distance resolution."""
-    hough_theta_rad: float = math.pi / 180
-    """Hough angle resolution."""
-    hough_threshold: int = 6
-    """Hough accumulator votes a segment needs."""
     hough_min_line_length_px: int = 4
     """Shortest segment kept (a 3 m dash is ~10 px at 0.3125 m/px)."""
     hough_max_line_gap_px: int = 3
@@ -132,24 +131,16 @@ class BirdsEyeConfig:
     """Row step of the sampled ``points_px`` / ``points_m`` of each boundary."""
 
     def __post_init__(self) -> None:
-        checks = [
+        self._check([
             ("metres_per_pixel", self.metres_per_pixel > 0, "positive"),
-            ("blur_kernel_px", self.blur_kernel_px >= 1 and self.blur_kernel_px % 2 == 1,
-             "an odd number ≥ 1"),
-            ("canny_high", self.canny_high >= self.canny_low > 0, "≥ canny_low > 0"),
-            ("roi", len(self.roi) >= 3, "a polygon of at least 3 vertices"),
-            ("hough_threshold", self.hough_threshold >= 1, "at least 1"),
+            *self._front_end_checks(),
             ("window_height_px", self.window_height_px >= 2, "at least 2"),
             ("window_margin_px", self.window_margin_px > 0, "positive"),
             ("poly_degree", 1 <= self.poly_degree <= 3, "1, 2 or 3"),
             ("max_angle_deg", 0 < self.max_angle_deg < 90, "between 0 and 90"),
             ("solid_coverage", 0 < self.solid_coverage <= 1, "in (0, 1]"),
             ("sample_step_px", self.sample_step_px >= 1, "at least 1"),
-        ]
-        for name, ok, allowed in checks:
-            if not ok:
-                raise LanesimError(f"lane detection config: {name}",
-                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+        ])
 
 
 class BirdsEyeDetector:
@@ -175,7 +166,7 @@ class BirdsEyeDetector:
                                "give an RGB (H, W, 3) or grayscale (H, W) uint8 image")
         height, width = frame.shape[:2]
         points = self.marking_points(frame)
-        groups = self._group(points, height, width)
+        groups = group_points(points, height, width, cfg)
         boundaries = self._fit_all(points, groups, height, width)
         ego_u, ego_v = width / 2, height / 2
         # Column of each boundary at the ego's row (or at its end nearest to it).
@@ -208,13 +199,8 @@ class BirdsEyeDetector:
     def segments(self, frame: np.ndarray, blurred: np.ndarray | None = None) -> np.ndarray:
         """Step 5: (n, 4) Hough segments ``u1, v1, u2, v2`` leaning no more than allowed."""
         cfg = self.config
-        found = cv2.HoughLinesP(self.edges(frame, blurred), cfg.hough_rho_px,
-                                cfg.hough_theta_rad, cfg.hough_threshold,
-                                minLineLength=cfg.hough_min_line_length_px,
-                                maxLineGap=cfg.hough_max_line_gap_px)
-        if found is None:
-            return np.zeros((0, 4), np.int32)
-        seg = found.reshape(-1, 4)
+        seg = hough_segments(self.edges(frame, blurred), cfg, cfg.hough_min_line_length_px,
+                             cfg.hough_max_line_gap_px)
         du, dv = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
         steep = np.abs(du) <= np.abs(dv) * math.tan(math.radians(cfg.max_angle_deg))
         return seg[steep]
@@ -265,18 +251,14 @@ class BirdsEyeDetector:
         return peak + np.clip(fraction, -0.5, 0.5) - (seg[:, 0] + seg[:, 2]) / 2
 
     def _blurred(self, frame: np.ndarray) -> np.ndarray:
-        gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY) if frame.ndim == 3 else frame
-        k = self.config.blur_kernel_px
-        return cv2.GaussianBlur(gray, (k, k), 0)
+        return blurred_gray(frame, self.config.blur_kernel_px)
 
     def _roi_mask(self, shape: tuple[int, int]) -> np.ndarray:
         mask = self._roi_cache.get(shape)
         if mask is None:
             cfg = self.config
             height, width = shape
-            mask = np.zeros(shape, np.uint8)
-            poly = np.array([(x * (width - 1), y * (height - 1)) for x, y in cfg.roi])
-            cv2.fillPoly(mask, [np.rint(poly).astype(np.int32)], 255)
+            mask = roi_mask(shape, roi_polygon_px(width, height, cfg.roi))
             length_m, width_m = cfg.ego_mask_m
             if length_m > 0 and width_m > 0:
                 hl = length_m / 2 / cfg.metres_per_pixel
@@ -295,68 +277,6 @@ class BirdsEyeDetector:
         _, ridge = cv2.threshold(cv2.subtract(blurred, side), cfg.ridge_min_gray - 1, 255,
                                  cv2.THRESH_BINARY)
         return cv2.dilate(ridge, self._dilate, anchor=self._anchor)
-
-    # -- step 6: grouping with sliding windows --------------------------------
-
-    def _group(self, points: np.ndarray, height: int, width: int) -> list[np.ndarray]:
-        """Indices into ``points`` of each boundary's points.
-
-        Windows count points from per-band cumulative column histograms, so a
-        window costs two look-ups whatever the number of points.
-        """
-        cfg = self.config
-        if not len(points):
-            return []
-        band_h = cfg.window_height_px
-        n_bands = int(math.ceil(height / band_h))
-        u_all = points[:, 0]
-        band = np.clip((points[:, 1] // band_h).astype(int), 0, n_bands - 1)
-        col = np.clip(np.rint(u_all).astype(int), 0, width - 1)
-        # Histograms over the columns that hold points only: roads are narrow in the view.
-        first_col = int(col.min())
-        u_all = u_all - first_col
-        col -= first_col
-        n_cols = int(col.max()) + 1
-        flat = band * n_cols + col
-        counts = np.bincount(flat, minlength=n_bands * n_cols).reshape(n_bands, n_cols)
-        sums = np.bincount(flat, weights=u_all, minlength=n_bands * n_cols).reshape(n_bands, n_cols)
-        cum_n = np.zeros((n_bands, n_cols + 1))
-        cum_s = np.zeros((n_bands, n_cols + 1))
-        np.cumsum(counts, axis=1, out=cum_n[:, 1:])
-        np.cumsum(sums, axis=1, out=cum_s[:, 1:])
-        windows = _Windows(cum_n.tolist(), cum_s.tolist(), n_cols, cfg.window_margin_px,
-                           cfg.window_min_points)
-        separation_px = cfg.min_separation_m / cfg.metres_per_pixel
-        paths: list[list[float]] = []  # per search: window centre per band (NaN: none)
-        for seed_frac in cfg.seed_rows:
-            seed_v = seed_frac * height
-            lo_b = max(int((seed_v - cfg.seed_band_px / 2) // band_h), 0)
-            hi_b = min(int((seed_v + cfg.seed_band_px / 2) // band_h), n_bands - 1)
-            found = np.array([p[lo_b:hi_b + 1] for p in paths]).ravel()
-            peaks = _histogram_peaks(counts[lo_b:hi_b + 1].sum(axis=0),
-                                     sums[lo_b:hi_b + 1].sum(axis=0), cfg.seed_min_points,
-                                     separation_px, found[~np.isnan(found)])
-            for peak in peaks:
-                # A leaning line crosses the peak's column in one band only: start there.
-                start = windows.densest_band(peak, lo_b, hi_b)
-                if start is None:
-                    continue
-                b0, col = start
-                if any(abs(p[b0] - col) < separation_px for p in paths
-                       if not math.isnan(p[b0])):
-                    continue  # a line already found
-                if not paths:
-                    windows.learn_drift(col, b0, cfg.max_missed_windows)
-                paths.append(windows.follow(col, b0, cfg.max_missed_windows))
-        if not paths:
-            return []
-        centres = _merge_paths(np.array(paths), cfg.window_margin_px, windows.drift)
-        near = np.abs(u_all[None, :] - centres[:, band])
-        near = np.where(np.isnan(near), np.inf, near)
-        owner = np.argmin(near, axis=0)
-        owned = near[owner, np.arange(len(u_all))] <= cfg.window_margin_px
-        owner = np.where(owned, owner, -1)
-        return [np.flatnonzero(owner == i) for i in range(len(centres))]
 
     # -- steps 7-8: fits and read-out -----------------------------------------
 
@@ -447,149 +367,6 @@ class BirdsEyeDetector:
         plausible = 1.0 if lo <= width_m <= hi else 0.3
         edges = 1.0 if lane.solid_left and lane.solid_right else 0.7
         return float(np.mean(evidence) * plausible * edges)
-
-
-def _merge_paths(paths: np.ndarray, margin_px: float, drift: list[float]) -> np.ndarray:
-    """Join searches that ran along the same line.
-
-    Two paths are one line if they share a band and stay within ``margin_px`` of
-    each other on every band they share — or, if they share none (a line lost
-    behind a vehicle or worn paint and found again further on), if one path's
-    end, carried across the gap along the road's lean (``drift``), lands within
-    ``margin_px`` of the other's start. The first keeps the line, filled in with
-    the second's bands.
-    """
-    merged: list[np.ndarray] = []
-    for path in paths:
-        for kept in merged:
-            if _same_path(kept, path, margin_px, drift):
-                kept[np.isnan(kept)] = path[np.isnan(kept)]
-                break
-        else:
-            merged.append(path.copy())
-    return np.array(merged)
-
-
-def _same_path(a: np.ndarray, b: np.ndarray, margin_px: float, drift: list[float]) -> bool:
-    shared = ~np.isnan(a) & ~np.isnan(b)
-    if shared.any():
-        return bool(np.all(np.abs(a[shared] - b[shared]) <= margin_px))
-    in_a, in_b = np.flatnonzero(~np.isnan(a)), np.flatnonzero(~np.isnan(b))
-    if not len(in_a) or not len(in_b):
-        return False
-    upper, lower = (a, b) if in_a[-1] < in_b[0] else (b, a)
-    end = int(np.flatnonzero(~np.isnan(upper))[-1])
-    start = int(np.flatnonzero(~np.isnan(lower))[0])
-    if start < end:
-        return False  # interleaved bands: two lines side by side, not one
-    carried = upper[end] + sum(drift[end + 1:start + 1])
-    return abs(carried - lower[start]) <= margin_px
-
-
-class _Windows:
-    """Sliding windows over per-band cumulative column histograms (plain lists: tiny, hot)."""
-
-    def __init__(self, cum_n: list[list[float]], cum_s: list[list[float]], width: int,
-                 margin_px: float, min_points: int) -> None:
-        self.cum_n, self.cum_s, self.width = cum_n, cum_s, width
-        self.margin, self.min_points = margin_px, min_points
-        self.bands = len(cum_n)
-        self.drift = [0.0] * self.bands  # drift[b]: the road's sideways move from b - 1 to b
-
-    def count(self, band: int, lo: float, hi: float) -> float:
-        a = min(max(math.ceil(lo - 0.5), 0), self.width)
-        b = min(max(math.floor(hi + 0.5), 0), self.width)
-        return self.cum_n[band][b] - self.cum_n[band][a]
-
-    def centroid(self, band: int, lo: float, hi: float) -> float | None:
-        """Mean column of the points in columns ``[lo, hi]`` of ``band``; None if too few."""
-        width = self.width
-        a = math.ceil(lo - 0.5)
-        a = 0 if a < 0 else width if a > width else a
-        b = math.floor(hi + 0.5)
-        b = 0 if b < 0 else width if b > width else b
-        cum_n = self.cum_n[band]
-        n = cum_n[b] - cum_n[a]
-        if n < self.min_points:
-            return None
-        cum_s = self.cum_s[band]
-        return (cum_s[b] - cum_s[a]) / n
-
-    def densest_band(self, col: float, lo_b: int, hi_b: int) -> tuple[int, float] | None:
-        """The band of ``lo_b..hi_b`` with most points around ``col``, and their centroid."""
-        best = max(range(lo_b, hi_b + 1), key=lambda b: self.count(b, col - 1.5, col + 1.5))
-        found = self.centroid(best, col - self.margin, col + self.margin)
-        return None if found is None else (best, found)
-
-    def learn_drift(self, col: float, b0: int, max_missed: int) -> None:
-        """Follow one line (the strongest seed) and take its shape as the road's.
-
-        Lane lines run parallel, so how that line moves sideways from band to band
-        is the prior of every other window: a dashed line's window then crosses a
-        gap, or a vehicle hiding the paint, along the road instead of drifting
-        onto the neighbouring line. Bands the line was not found in take the
-        nearest known step.
-        """
-        path = self.follow(col, b0, max_missed)
-        known = [b for b, c in enumerate(path) if not math.isnan(c)]
-        if len(known) < 2:
-            return
-        drift = [0.0] * self.bands
-        for a, b in zip(known, known[1:], strict=False):
-            for k in range(a + 1, b + 1):
-                drift[k] = (path[b] - path[a]) / (b - a)
-        first, last = known[0] + 1, known[-1]
-        self.drift = [drift[min(max(b, first), last)] for b in range(self.bands)]
-
-    def follow(self, col: float, b0: int, max_missed: int) -> list[float]:
-        """Window centre per band of the search from ``col`` in band ``b0``, up and down."""
-        path = [math.nan] * self.bands
-        path[b0] = col
-        for step in (-1, 1):
-            history = [(b0, col)]  # the last two windows with points, newest last
-            centre, missed = col, 0
-            b = b0 + step
-            while 0 <= b < self.bands and missed < max_missed:
-                if len(history) == 2 and abs(b - history[0][0]) <= 3:
-                    # This line's own last windows say where it goes (solid lines steer
-                    # themselves, an on-ramp joins at its own angle) ...
-                    (b1, c1), (b2, c2) = history
-                    predicted = c2 + (c2 - c1) / (b2 - b1) * (b - b2)
-                else:  # ... else the road's lean.
-                    predicted = centre + (self.drift[b] if step > 0 else -self.drift[b + 1])
-                found = self.centroid(b, predicted - self.margin, predicted + self.margin)
-                if found is None:
-                    centre, missed = predicted, missed + 1
-                else:
-                    centre, missed = found, 0
-                    history = [history[-1], (b, found)]
-                    path[b] = found
-                b += step
-        return path
-
-
-def _histogram_peaks(counts: np.ndarray, sums: np.ndarray, min_points: int,
-                     separation_px: float, taken: np.ndarray) -> list[float]:
-    """Seed columns: centroids of column-histogram peaks, strongest first.
-
-    ``counts`` / ``sums``: points and their summed columns per column. Peaks
-    closer than ``separation_px`` to a stronger one, or to a ``taken`` column
-    (a line already followed), are skipped.
-    """
-    near = np.convolve(counts, [1, 1, 1], mode="same")  # points within ±1 px of each column
-    near_sum = np.convolve(sums, [1, 1, 1], mode="same")
-    left = np.concatenate([[-1], near[:-1]])
-    right = np.concatenate([near[1:], [-1]])
-    candidates = np.flatnonzero((near >= min_points) & (near >= left) & (near >= right))
-    if len(taken) and len(candidates):
-        gap = np.abs(candidates[:, None] - taken[None, :]).min(axis=1)
-        candidates = candidates[gap >= separation_px - 1]
-    peaks: list[float] = []
-    for col in candidates[np.argsort(-near[candidates], kind="stable")]:
-        centre = float(near_sum[col] / near[col])
-        if all(abs(centre - p) >= separation_px for p in peaks):
-            peaks.append(centre)
-    return peaks
 
 
 def _polyfit(v: np.ndarray, u: np.ndarray, degree: int, v_centre: float) -> np.ndarray:

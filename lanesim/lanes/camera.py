@@ -22,7 +22,6 @@ work on a 640×360 clip and a 1920×1080 photo. Pure numpy/OpenCV.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,6 +30,13 @@ import cv2
 import numpy as np
 
 from lanesim.errors import LanesimError
+from lanesim.lanes.frontend import (
+    FrontEndConfig,
+    blurred_gray,
+    hough_segments,
+    roi_mask,
+    roi_polygon_px,
+)
 from lanesim.lanes.overlay import OverlayStyle, draw_segments
 
 #: The default ROI: (x, y) as fractions of (width, height).
@@ -38,21 +44,12 @@ DEFAULT_ROI = ((0.05, 1.0), (0.5, 0.58), (0.95, 1.0))
 
 
 @dataclass(frozen=True)
-class CameraConfig:
-    """Every parameter of the forward-camera pipeline."""
+class CameraConfig(FrontEndConfig):
+    """Every parameter of the forward-camera pipeline (blur, Canny and Hough resolution as
+    in :class:`~lanesim.lanes.frontend.FrontEndConfig`)."""
 
-    blur_kernel_px: int = 5
-    """Gaussian blur kernel side (odd)."""
-    canny_low: float = 50.0
-    """Canny lower threshold."""
-    canny_high: float = 150.0
-    """Canny upper threshold."""
     roi: tuple[tuple[float, float], ...] = DEFAULT_ROI
     """Default region of interest: vertices as fractions (x / W, y / H)."""
-    hough_rho_px: float = 2.0
-    """Hough distance resolution."""
-    hough_theta_rad: float = math.pi / 180
-    """Hough angle resolution."""
     hough_threshold: int = 20
     """Hough votes a segment needs."""
     min_line_length: float = 0.04
@@ -68,19 +65,11 @@ class CameraConfig:
     line_px: int = 0
     """Width of the drawn lines; 0: 1 % of the image height (at least 2)."""
 
+    _where = "camera lane config"
+
     def __post_init__(self) -> None:
-        checks = [
-            ("blur_kernel_px", self.blur_kernel_px >= 1 and self.blur_kernel_px % 2 == 1,
-             "an odd number ≥ 1"),
-            ("canny_high", self.canny_high >= self.canny_low > 0, "≥ canny_low > 0"),
-            ("roi", len(self.roi) >= 3, "a polygon of at least 3 vertices"),
-            ("hough_threshold", self.hough_threshold >= 1, "at least 1"),
-            ("min_abs_slope", self.min_abs_slope >= 0, "zero or more"),
-        ]
-        for name, ok, allowed in checks:
-            if not ok:
-                raise LanesimError(f"camera lane config: {name}",
-                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+        self._check([*self._front_end_checks(),
+                     ("min_abs_slope", self.min_abs_slope >= 0, "zero or more")])
 
 
 @dataclass(frozen=True)
@@ -114,7 +103,7 @@ class CameraLanes:
 def default_roi(width: int, height: int, roi: Sequence[tuple[float, float]] = DEFAULT_ROI
                 ) -> np.ndarray:
     """ROI vertices in pixels from fractions of the image size."""
-    return np.array([(x * (width - 1), y * (height - 1)) for x, y in roi], dtype=float)
+    return roi_polygon_px(width, height, roi)
 
 
 def parse_roi(text: str) -> np.ndarray:
@@ -137,16 +126,11 @@ def detect_camera_lanes(image_rgb: np.ndarray, roi_px: np.ndarray | None = None,
     cfg = config or CameraConfig()
     height, width = image_rgb.shape[:2]
     roi = default_roi(width, height, cfg.roi) if roi_px is None else np.asarray(roi_px, float)
-    gray = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2GRAY) if image_rgb.ndim == 3 else image_rgb
-    k = cfg.blur_kernel_px
-    edges = cv2.Canny(cv2.GaussianBlur(gray, (k, k), 0), cfg.canny_low, cfg.canny_high)
-    mask = np.zeros_like(edges)
-    cv2.fillPoly(mask, [np.rint(roi).astype(np.int32)], 255)
-    edges &= mask
-    found = cv2.HoughLinesP(edges, cfg.hough_rho_px, cfg.hough_theta_rad, cfg.hough_threshold,
-                            minLineLength=max(2, round(cfg.min_line_length * height)),
-                            maxLineGap=max(1, round(cfg.max_line_gap * height)))
-    seg = np.zeros((0, 4)) if found is None else found.reshape(-1, 4).astype(float)
+    edges = cv2.Canny(blurred_gray(image_rgb, cfg.blur_kernel_px), cfg.canny_low,
+                      cfg.canny_high)
+    edges &= roi_mask(edges.shape, roi)
+    seg = hough_segments(edges, cfg, max(2, round(cfg.min_line_length * height)),
+                         max(1, round(cfg.max_line_gap * height))).astype(float)
     y_bottom = height - 1.0
     y_top = min(float(roi[:, 1].min()) + cfg.top_margin * height, y_bottom)
     centre_x = float(roi[:, 0].mean())

@@ -1,0 +1,90 @@
+"""The seed pipeline's front end, shared by the bird's-eye and the forward-camera detectors.
+
+Grayscale → Gaussian blur → Canny → region of interest → probabilistic Hough,
+as the seed study wrote it. :class:`FrontEndConfig` holds the parameters both
+detectors take (each sets its own defaults) and checks them;
+:func:`blurred_gray`, :func:`roi_polygon_px`, :func:`roi_mask` and
+:func:`hough_segments` are the steps. What each detector does with the segments
+(paint filter and sliding windows; left/right averaging) stays in its module.
+Pure numpy/OpenCV.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lanesim.errors import LanesimError
+
+
+@dataclass(frozen=True)
+class FrontEndConfig:
+    """Blur, Canny, region of interest and Hough parameters (a detector's config extends it)."""
+
+    blur_kernel_px: int = 5
+    """Gaussian blur kernel side (odd)."""
+    canny_low: float = 50.0
+    """Canny hysteresis: lower threshold."""
+    canny_high: float = 150.0
+    """Canny hysteresis: upper threshold."""
+    roi: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+    """Region of interest: polygon vertices as fractions (u / W, v / H) of the frame."""
+    hough_rho_px: float = 2.0
+    """Hough distance resolution."""
+    hough_theta_rad: float = math.pi / 180
+    """Hough angle resolution."""
+    hough_threshold: int = 6
+    """Hough accumulator votes a segment needs."""
+
+    #: How errors name this config.
+    _where = "lane detection config"
+
+    def __post_init__(self) -> None:
+        self._check(self._front_end_checks())
+
+    def _front_end_checks(self) -> list[tuple[str, bool, str]]:
+        """(field, ok, what is allowed) of the shared fields, for a subclass's own list."""
+        return [
+            ("blur_kernel_px", self.blur_kernel_px >= 1 and self.blur_kernel_px % 2 == 1,
+             "an odd number ≥ 1"),
+            ("canny_high", self.canny_high >= self.canny_low > 0, "≥ canny_low > 0"),
+            ("roi", len(self.roi) >= 3, "a polygon of at least 3 vertices"),
+            ("hough_threshold", self.hough_threshold >= 1, "at least 1"),
+        ]
+
+    def _check(self, checks: list[tuple[str, bool, str]]) -> None:
+        """Raise a LanesimError naming the first field whose check fails."""
+        for name, ok, allowed in checks:
+            if not ok:
+                raise LanesimError(f"{self._where}: {name}",
+                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+
+
+def blurred_gray(frame: np.ndarray, kernel_px: int) -> np.ndarray:
+    """OpenCV's luma of an RGB frame (a gray one as it is), Gaussian-blurred."""
+    gray = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY) if frame.ndim == 3 else frame
+    return cv2.GaussianBlur(gray, (kernel_px, kernel_px), 0)
+
+
+def roi_polygon_px(width: int, height: int, roi: Sequence[tuple[float, float]]) -> np.ndarray:
+    """ROI vertices in pixels from fractions of the image size."""
+    return np.array([(x * (width - 1), y * (height - 1)) for x, y in roi], dtype=float)
+
+
+def roi_mask(shape: tuple[int, ...], polygon_px: np.ndarray) -> np.ndarray:
+    """uint8 mask of ``shape``: 255 inside the polygon, 0 outside."""
+    mask = np.zeros(shape[:2], np.uint8)
+    cv2.fillPoly(mask, [np.rint(polygon_px).astype(np.int32)], 255)
+    return mask
+
+
+def hough_segments(edges: np.ndarray, cfg: FrontEndConfig, min_length_px: int,
+                   max_gap_px: int) -> np.ndarray:
+    """(n, 4) int32 probabilistic-Hough segments ``x1, y1, x2, y2`` of an edge image."""
+    found = cv2.HoughLinesP(edges, cfg.hough_rho_px, cfg.hough_theta_rad, cfg.hough_threshold,
+                            minLineLength=min_length_px, maxLineGap=max_gap_px)
+    return np.zeros((0, 4), np.int32) if found is None else found.reshape(-1, 4)
