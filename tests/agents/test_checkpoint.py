@@ -105,8 +105,7 @@ def test_bundled_checkpoint_loads_safely_and_keeps_its_network():
 def test_bundled_checkpoint_drives_in_a_real_env(tiny_scenario):
     policy = load_policy(None, None)
     cfg = DQNConfig(scenario=tiny_scenario, obs="sensor")
-    env = HighwayEnv(tiny_scenario, overrides=scenario_overrides(cfg))
-    try:
+    with HighwayEnv(tiny_scenario, overrides=scenario_overrides(cfg)) as env:
         obs, info = env.reset(seed=5)
         actions = []
         for _ in range(10):
@@ -114,8 +113,6 @@ def test_bundled_checkpoint_drives_in_a_real_env(tiny_scenario):
             assert info["action_mask"][actions[-1]]
             obs, _, terminated, truncated, info = env.step(actions[-1])
             assert not terminated
-    finally:
-        env.close()
     assert set(actions) <= set(range(5))
 
 

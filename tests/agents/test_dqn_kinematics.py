@@ -29,12 +29,9 @@ def test_dqn_trains_on_kinematics(tmp_path):
     # The kinematics branch learned: its weights moved away from their initial values
     # (same seed ⇒ same initialisation) and the Q values depend on the table.
     assert not torch.equal(net.kinematics_mlp[1].weight, fresh["kinematics_mlp.1.weight"])
-    env = HighwayEnv(scenario, overrides={"observation": {"image": False, "sensor": False,
-                                                          "kinematics": True}})
-    try:
+    with HighwayEnv(scenario, overrides={"observation": {"image": False, "sensor": False,
+                                                         "kinematics": True}}) as env:
         obs, _ = env.reset(seed=9)
-    finally:
-        env.close()
     batch = {k: torch.as_tensor(obs[k][None]) for k in signature}
     empty = dict(batch, kinematics=torch.zeros_like(batch["kinematics"]))
     with torch.no_grad():

@@ -162,12 +162,9 @@ def _worker_threads(scenario, queue):
 
     from agents.dqn import make_env
 
-    env = make_env(scenario, {}, worker=True)()
-    try:
+    with make_env(scenario, {}, worker=True)() as env:
         env.reset(seed=1)
         queue.put((cv2.getNumThreads(), torch.get_num_threads()))
-    finally:
-        env.close()
 
 
 def test_an_env_worker_process_keeps_opencv_and_torch_to_one_thread(tiny_scenario):

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from batch_helpers import HERE, SMALL, write_spec
 
 from lanesim import cli
+from tests.batch.batch_helpers import HERE, SMALL, write_spec
 
 
 @dataclass

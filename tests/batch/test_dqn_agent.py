@@ -10,7 +10,8 @@ from __future__ import annotations
 import json
 
 import pytest
-from batch_helpers import keys_of, read_rows, write_spec
+
+from tests.batch.batch_helpers import keys_of, read_rows, write_spec
 
 pytest.importorskip("torch")
 

@@ -7,8 +7,8 @@ segfault would) on seed 1; both come from ``faulty_agents`` through
 
 from __future__ import annotations
 
-from batch_helpers import keys_of, read_rows, write_spec
-from faulty_agents import FAILING_SEED, MESSAGE
+from tests.batch.batch_helpers import keys_of, read_rows, write_spec
+from tests.batch.faulty_agents import FAILING_SEED, MESSAGE
 
 AGENTS = ["random", "python:faulty_agents:RaiseOnSeed", "python:faulty_agents:ExitOnSeed"]
 

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from batch_helpers import keys_of, read_rows, write_spec
+from tests.batch.batch_helpers import keys_of, read_rows, write_spec
 
 SCENARIOS = ["highway3/dense", "onramp/default"]
 AGENTS = ["sumo", "random"]

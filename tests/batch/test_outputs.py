@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from batch_helpers import SMALL, keys_of, read_rows, write_spec
 
 from lanesim.report.summary import SUMMARY_KPIS
 from lanesim.runner import COLUMNS
+from tests.batch.batch_helpers import SMALL, keys_of, read_rows, write_spec
 
 # t(0.975, n − 1) for the group sizes these tests make (published tables).
 T975 = {1: 12.7062047, 2: 4.30265273, 3: 3.18244631, 5: 2.57058184}

@@ -6,7 +6,8 @@ import json
 
 import pandas as pd
 import pytest
-from batch_helpers import read_rows
+
+from tests.batch.batch_helpers import read_rows
 
 pytest.importorskip("ray")
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from batch_helpers import TINY, write_spec
 
 from lanesim.batch import resolve
 from lanesim.cli.batch import seed_list
 from lanesim.errors import LanesimError
+from tests.batch.batch_helpers import TINY, write_spec
 
 
 def test_seed_range_overrides_and_tasks(tmp_path):

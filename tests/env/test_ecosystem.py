@@ -16,12 +16,9 @@ SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
 
 def test_check_env_with_its_render_check():
     # check_env makes a second env (spec.make(render_mode=...)) while this one is open.
-    env = gym.make("lanesim/Highway-v0", render_mode="rgb_array", overrides=SHORT)
-    try:
+    with gym.make("lanesim/Highway-v0", render_mode="rgb_array", overrides=SHORT) as env:
         check_env(env.unwrapped)
         assert env.unwrapped._sim.backend == "libsumo"
-    finally:
-        env.close()
 
 
 def test_two_envs_in_one_process_and_closing_frees_libsumo():
@@ -65,10 +62,7 @@ def test_stable_baselines3_dqn_trains_with_an_eval_env_in_the_same_process(tmp_p
     from stable_baselines3 import DQN
 
     model = DQN.load(path)
-    env = gym.make("lanesim/Highway-v0", overrides=SHORT)
-    try:
+    with gym.make("lanesim/Highway-v0", overrides=SHORT) as env:
         obs, _ = env.reset(seed=2)
         action, _ = model.predict(obs, deterministic=True)
         assert env.action_space.contains(int(action))
-    finally:
-        env.close()

@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import lanesim
 from lanesim.actions import Action
 from lanesim.env import HighwayEnv
+from lanesim.rewards import TERMS
 
 SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
 
@@ -25,11 +26,8 @@ def short(**sections):
 
 @pytest.mark.parametrize("env_id", sorted(lanesim.ENV_IDS))
 def test_check_env_on_every_registered_env(env_id):
-    env = gym.make(env_id, overrides=short())
-    try:
+    with gym.make(env_id, overrides=short()) as env:
         check_env(env.unwrapped, skip_render_check=True)
-    finally:
-        env.close()
 
 
 @pytest.mark.parametrize("parts", [
@@ -38,17 +36,13 @@ def test_check_env_on_every_registered_env(env_id):
     {"image": True, "sensor": True, "ego": True},
 ])
 def test_check_env_image_only_sensor_only_and_both(parts):
-    env = HighwayEnv("highway3/dense", overrides=short(observation=parts))
-    try:
+    with HighwayEnv("highway3/dense", overrides=short(observation=parts)) as env:
         check_env(env, skip_render_check=True)
         assert set(env.observation_space.spaces) == {k for k, on in parts.items() if on}
-    finally:
-        env.close()
 
 
 def test_observation_shapes_and_dtypes():
-    env = HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short())
-    try:
+    with HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short()) as env:
         obs, info = env.reset(seed=3)
         assert obs["image"].shape == (4, 80, 80) and obs["image"].dtype == np.uint8
         assert obs["sensor"].shape == (4, 360) and obs["sensor"].dtype == np.float32
@@ -57,8 +51,6 @@ def test_observation_shapes_and_dtypes():
         frame = env.render()
         assert frame.shape == (320, 320, 3) and frame.dtype == np.uint8
         assert info["action_mask"].dtype == np.int8 and info["action_mask"][Action.IDLE] == 1
-    finally:
-        env.close()
 
 
 def run(env, seed, policy):
@@ -79,20 +71,16 @@ def test_same_seed_same_observations_and_kpis():
     def policy(k, info):
         return [Action.FASTER, Action.LANE_LEFT, Action.IDLE, Action.LANE_RIGHT][k % 4]
 
-    env = HighwayEnv("highway3/dense", overrides=short())
-    try:
+    with HighwayEnv("highway3/dense", overrides=short()) as env:
         a = run(env, 11, policy)
         b = run(env, 11, policy)
         c = run(env, 12, policy)
-    finally:
-        env.close()
     assert a == b
     assert a[0] != c[0]
 
 
 def test_impossible_lane_change_is_idle_and_flagged():
-    env = HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 2}))
-    try:
+    with HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 2})) as env:
         _, info = env.reset(seed=0)
         assert info["lane_index"] == 2 and info["action_mask"][Action.LANE_LEFT] == 0
         _, _, _, _, info = env.step(Action.LANE_LEFT)
@@ -101,13 +89,10 @@ def test_impossible_lane_change_is_idle_and_flagged():
         _, _, _, _, info = env.step(Action.LANE_RIGHT)
         assert info["lane_change_started"] and not info["invalid_action"]
         assert info["action_mask"][Action.LANE_LEFT] == 0  # a change is in progress
-    finally:
-        env.close()
 
 
 def test_lane_change_takes_visible_time():
-    env = HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 0}))
-    try:
+    with HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 0})) as env:
         for seed in range(6):  # a seed whose traffic leaves a gap on the left soon
             env.reset(seed=seed)
             for _ in range(4):
@@ -125,13 +110,10 @@ def test_lane_change_takes_visible_time():
         # 2 s at 0.5 s per decision: the ego is between lanes for several decisions.
         assert sum(abs(o) > 0.1 for o in offsets) >= 2
         assert lanes[-1] == 1
-    finally:
-        env.close()
 
 
 def test_faster_and_slower_move_the_target_speed():
-    env = HighwayEnv("highway3/light", overrides=short())
-    try:
+    with HighwayEnv("highway3/light", overrides=short()) as env:
         _, info = env.reset(seed=0)
         start = info["target_speed_mps"]
         _, _, _, _, info = env.step(Action.SLOWER)
@@ -140,26 +122,20 @@ def test_faster_and_slower_move_the_target_speed():
             _, _, term, trunc, info = env.step(Action.FASTER)
         assert info["target_speed_mps"] == pytest.approx(36.1)
         assert info["action_mask"][Action.FASTER] == 0
-    finally:
-        env.close()
 
 
 def test_reward_terms_are_reported_and_sum_to_the_reward():
-    env = HighwayEnv("highway3/light", overrides=short())
-    try:
+    with HighwayEnv("highway3/light", overrides=short()) as env:
         env.reset(seed=0)
         _, reward, _, _, info = env.step(Action.FASTER)
         assert set(info["reward_terms"]) == {"speed", "collision", "lane_change",
                                              "lane_centre", "refused"}
         assert reward == pytest.approx(sum(info["reward_terms"].values()))
         assert info["reward_terms"]["speed"] > 0 and info["reward_terms"]["lane_centre"] > 0
-    finally:
-        env.close()
 
 
 def test_timeout_truncates_with_a_kpi_row():
-    env = HighwayEnv("highway3/light", overrides=short())
-    try:
+    with HighwayEnv("highway3/light", overrides=short()) as env:
         env.reset(seed=0)
         for _ in range(100):
             _, _, terminated, truncated, info = env.step(Action.IDLE)
@@ -169,8 +145,6 @@ def test_timeout_truncates_with_a_kpi_row():
         assert info["reason"] == "timeout"
         assert info["kpi"]["sim_time_s"] == pytest.approx(10.0)
         assert info["kpi"]["steps"] == 20
-    finally:
-        env.close()
 
 
 def test_async_vector_env_with_two_spawned_workers():
@@ -183,6 +157,12 @@ def test_async_vector_env_with_two_spawned_workers():
         assert obs["sensor"].shape == (2, 4, 360)
         for _ in range(25):  # past the 20-decision time limit: autoreset happens
             obs, rewards, terms, truncs, infos = envs.step(np.array([1, 3]))
+        # Each worker's reward is its own env's: the sum of that step's reward terms,
+        # and the speed term pays both moving cars.
+        terms_now = infos["reward_terms"]
         assert rewards.shape == (2,)
+        np.testing.assert_allclose(rewards, sum(terms_now[t] for t in TERMS), rtol=1e-6)
+        assert (terms_now["speed"] > 0).all() and not (terms | truncs).any()
     finally:
+        # AsyncVectorEnv is not a context manager (gymnasium 1.x).
         envs.close()

@@ -26,11 +26,8 @@ class _Idle:
 
 def test_every_reward_term_and_kpi_of_an_episode_is_a_filled_csv_column(tmp_path):
     scenario = short_highway3_scenario(tmp_path, 900, 20, 4)
-    env = HighwayEnv(scenario, overrides={"observation": {"lane_detection": True}})
-    try:
+    with HighwayEnv(scenario, overrides={"observation": {"lane_detection": True}}) as env:
         row = run_episode(env, _Idle(), seed=3, episode=0)
-    finally:
-        env.close()
     assert {f"reward_{t}" for t in TERMS} | set(LANE_DETECTION_COLUMNS) <= set(row)
     log = EpisodeLog(tmp_path / "episodes.csv")
     log.append([row])

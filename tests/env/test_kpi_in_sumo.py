@@ -60,12 +60,11 @@ def test_being_overtaken_counts(straight_net, tmp_path):
 
 def test_onramp_geometry_changes_the_lane_index_without_a_lane_change():
     # Main-road lane 0 becomes lane 1 of the 4-lane merge section and lane 0 again after.
-    env = HighwayEnv("onramp/default", ego_driver="sumo_keep_lane", overrides={
+    with HighwayEnv("onramp/default", ego_driver="sumo_keep_lane", overrides={
         "traffic": {"density_veh_h_lane": 0.0, "source_density_veh_h_lane": {"ramp": 0.0},
                     "warmup_s": 0.0},
         "ego": {"start_lane": 0}, "episode": {"duration_s": 200.0},
-        "observation": {"image": False, "sensor": False}})
-    try:
+        "observation": {"image": False, "sensor": False}}) as env:
         env.reset(seed=0)
         lanes = set()
         while True:
@@ -73,43 +72,35 @@ def test_onramp_geometry_changes_the_lane_index_without_a_lane_change():
             lanes.add((env._ego.road_id, info["lane_index"]))
             if terminated or truncated:
                 break
-    finally:
-        env.close()
     assert ("merge", 1) in lanes and ("e2", 0) in lanes
     assert info["reason"] == "arrived"
     assert info["kpi"]["lane_changes"] == 0
 
 
 def test_a_lane_change_by_the_agent_counts_one():
-    env = HighwayEnv("highway3/light", overrides={
+    with HighwayEnv("highway3/light", overrides={
         "traffic": {"density_veh_h_lane": 0.0, "warmup_s": 0.0}, "ego": {"start_lane": 0},
-        "episode": {"duration_s": 10.0}, "observation": {"image": False, "sensor": False}})
-    try:
+        "episode": {"duration_s": 10.0}, "observation": {"image": False, "sensor": False}}) as env:
         env.reset(seed=0)
         actions = [Action.LANE_LEFT] + [Action.IDLE] * 30
         for a in actions:
             _, _, terminated, truncated, info = env.step(a)
             if terminated or truncated:
                 break
-    finally:
-        env.close()
     assert info["kpi"]["lane_changes"] == 1
     assert info["lane_index"] == 1
 
 
 def drive_faster_until_done(safety: str, duration_s: float) -> tuple[bool, dict]:
     """Hold FASTER from the right lane of highway3/dense until the episode ends."""
-    env = HighwayEnv("highway3/dense", overrides={
+    with HighwayEnv("highway3/dense", overrides={
         "ego": {"safety": safety, "start_lane": 0}, "episode": {"duration_s": duration_s},
-        "observation": {"image": False, "sensor": False}})
-    try:
+        "observation": {"image": False, "sensor": False}}) as env:
         env.reset(seed=0)
         while True:
             _, _, terminated, truncated, info = env.step(Action.FASTER)
             if terminated or truncated:
                 return terminated, info
-    finally:
-        env.close()
 
 
 def test_forced_crash_in_safety_none_ends_the_episode():

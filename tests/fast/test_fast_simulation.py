@@ -40,11 +40,8 @@ def kpi_row(env: HighwayEnv, seed: int) -> dict:
 
 
 def test_warm_state_reset_repeats_per_seed_and_differs_across_seeds():
-    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
-    try:
+    with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         first, other, again = kpi_row(env, 3), kpi_row(env, 5), kpi_row(env, 3)
-    finally:
-        env.close()
     assert first == again
     assert first != other
     # Two slots for three seeds: episodes differ by their SUMO seed even on a shared slot.
@@ -52,24 +49,17 @@ def test_warm_state_reset_repeats_per_seed_and_differs_across_seeds():
 
 
 def test_a_state_built_by_one_env_is_loaded_by_the_next():
-    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
-    try:
+    with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         row = kpi_row(env, 8)
         state = env._warm_states.state_path(env._warm_states.slot(8))
-    finally:
-        env.close()
-    fresh = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
-    try:
+    with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as fresh:
         assert kpi_row(fresh, 8) == row  # built by one env, loaded by the next
-    finally:
-        fresh.close()
     assert state.is_file()
 
 
 @pytest.mark.parametrize("damage", ["corrupt", "truncated", "stale record", "no record"])
 def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
-    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides())
-    try:
+    with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         expected = kpi_row(env, 4)
         warm = env._warm_states
         slot = warm.slot(4)
@@ -94,8 +84,6 @@ def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
             assert json.loads(record.read_text())["recipe"] == warm.recipe
         finally:
             fresh.close()
-    finally:
-        env.close()
 
 
 @pytest.mark.parametrize("interval, step", [(0.15, 0.1), (0.75, 0.5), (0.5, 0.3), (0.2, 0.5)])
@@ -147,13 +135,10 @@ def _first_sightings(env: HighwayEnv, seed: int, decisions: int) -> tuple[list, 
 def test_with_the_window_no_vehicle_appears_within_sensor_range():
     sc_overrides = overrides(traffic={"window": WINDOW, "warmup_s": 120.0},
                              episode={"duration_s": 60.0})
-    env = HighwayEnv("highway3/dense", ego_driver="sumo", overrides=sc_overrides)
-    try:
+    with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=sc_overrides) as env:
         first_seen, _ = _first_sightings(env, seed=2, decisions=120)
         alive = len(env._sim.api.vehicle.getIDList())
         window = env._window
-    finally:
-        env.close()
     assert first_seen, "the ego met no vehicle at all"
     # Vehicles enter the 100 m view at its edge (a decision is 0.5 s, closing
     # speeds are below 20 m/s), never inside it.
@@ -166,8 +151,7 @@ def test_with_the_window_no_vehicle_appears_within_sensor_range():
 def test_with_the_window_on_ramp_traffic_still_arrives_from_the_ramp():
     sc_overrides = overrides(traffic={"window": WINDOW, "warmup_s": 120.0},
                              episode={"duration_s": 60.0}, ego={"start_lane": 0})
-    env = HighwayEnv("onramp/default", ego_driver="sumo_keep_lane", overrides=sc_overrides)
-    try:
+    with HighwayEnv("onramp/default", ego_driver="sumo_keep_lane", overrides=sc_overrides) as env:
         ramp_edges = set(env.network.edges) - set(env.route)
         assert ramp_edges
         env.reset(seed=1)
@@ -179,17 +163,14 @@ def test_with_the_window_on_ramp_traffic_still_arrives_from_the_ramp():
             nb = env.snapshot.neighbours
             from_ramp |= {v for v, road in zip(nb.ids, nb.road_ids, strict=True)
                           if road in ramp_edges}
-    finally:
-        env.close()
     assert from_ramp, "no vehicle came down the ramp past the ego"
 
 
 @pytest.mark.parametrize("scenario", ["highway4_curved/default", "onramp/default",
                                       "lanedrop/default", "highway3/light"])
 def test_the_window_drives_every_bundled_road(scenario):
-    env = HighwayEnv(scenario, ego_driver="sumo", overrides=overrides(
-        traffic={"window": WINDOW, "warmup_s": 90.0}, episode={"duration_s": 40.0}))
-    try:
+    with HighwayEnv(scenario, ego_driver="sumo", overrides=overrides(
+        traffic={"window": WINDOW, "warmup_s": 90.0}, episode={"duration_s": 40.0})) as env:
         env.reset(seed=0)
         steps = 0
         while True:
@@ -197,7 +178,5 @@ def test_the_window_drives_every_bundled_road(scenario):
             steps += 1
             if terminated or truncated:
                 break
-    finally:
-        env.close()
     assert info["reason"] in ("timeout", "arrived")
     assert info["kpi"]["distance_m"] > 300

@@ -11,8 +11,7 @@ from lanesim.lanes.birdseye import BirdsEyeDetector
 from lanesim.lanes.score import score_frame
 from lanesim.lanes.truth import LaneTruth
 from lanesim.render import BirdsEyeRenderer, RenderOptions
-
-from .conftest import ego_at, ego_on_lane
+from tests.scene import ego_on_lane, road_ego_at
 
 ROAD = (58, 58, 62)
 
@@ -27,7 +26,7 @@ def test_off_by_default_and_the_same_frames(highway3):
     for ego in egos(highway3):
         np.testing.assert_array_equal(a.render(ego), b.render(ego))
     # Bare road between the lines stays exactly the road colour: no noise sneaks in.
-    frame = a.render(ego_at((1500.0, 0.0), 90.0))
+    frame = a.render(road_ego_at((1500.0, 0.0), 90.0))
     assert tuple(frame[20, 160]) == ROAD
 
 
@@ -45,7 +44,7 @@ def test_augmented_frames_are_deterministic_given_a_seed(highway3):
 
 
 def test_each_effect_changes_what_it_should(highway3):
-    ego = ego_at((1500.0, 0.0), 90.0)
+    ego = road_ego_at((1500.0, 0.0), 90.0)
     clean = BirdsEyeRenderer(highway3).render(ego).astype(float)
 
     def render(**kwargs) -> np.ndarray:
@@ -69,7 +68,7 @@ def test_each_effect_changes_what_it_should(highway3):
 
 
 def test_occluders_park_vehicles_across_the_markings(highway3):
-    ego = ego_at((1500.0, 0.0), 90.0)
+    ego = road_ego_at((1500.0, 0.0), 90.0)
     clean = BirdsEyeRenderer(highway3).render(ego)
     renderer = BirdsEyeRenderer(highway3, RenderOptions(augment=Augmentation(seed=2,
                                                                              occluders=4)))

@@ -11,9 +11,7 @@ from lanesim.lanes.overlay import draw_lanes
 from lanesim.lanes.score import score_frame
 from lanesim.lanes.truth import LaneTruth
 from lanesim.render import BirdsEyeRenderer
-from tests.scene import vehicles
-
-from .conftest import ego_at, ego_on_lane, pose_on_lane
+from tests.scene import ego_on_lane, pose_on_lane, road_ego_at, vehicles
 
 MPP = 0.3125
 
@@ -58,7 +56,7 @@ def test_straight_highway3_frame_finds_the_four_boundaries(highway3, highway3_re
 
 def test_offset_and_lane_index_follow_the_ego(highway3, highway3_renderer, detector):
     # 0.8 m left of the right lane's centre.
-    ego = ego_at((1500.0, -3.5 + 0.8), 90.0, lane_index=0, lane_id="e1_0")
+    ego = road_ego_at((1500.0, -3.5 + 0.8), 90.0, lane_index=0, lane_id="e1_0")
     det = detector.detect(highway3_renderer.render(ego))
     assert (det.ego_lane_index, det.lane_count) == (0, 3)
     assert det.ego_offset_m == pytest.approx(0.8, abs=0.1)
@@ -87,7 +85,7 @@ def test_curved_road_is_followed(curved, detector):
 
 def test_a_vehicle_hiding_a_marking_does_not_hide_the_boundary(highway3, highway3_renderer,
                                                                 detector):
-    ego = ego_at((1500.0, 0.0), 90.0)
+    ego = road_ego_at((1500.0, 0.0), 90.0)
     # A truck straddling the dashed 0|1 line (y = -1.75) alongside the ego, and a car on
     # the solid right edge further ahead: 12 m and 4.5 m of paint hidden.
     hide = vehicles(((1503.0, -1.75), 90.0, 12.0, 2.5, "truck"),
@@ -105,7 +103,7 @@ def test_a_vehicle_hiding_a_marking_does_not_hide_the_boundary(highway3, highway
 
 
 def test_nothing_on_the_frame_means_no_lane(highway3_renderer, detector):
-    ego = ego_at((1500.0, 300.0), 90.0)  # far off the road: grass only
+    ego = road_ego_at((1500.0, 300.0), 90.0)  # far off the road: grass only
     det = detector.detect(highway3_renderer.render(ego))
     assert det.boundaries == () and det.ego_lane_index is None and det.confidence == 0.0
     gray = np.zeros((320, 320), np.uint8)

@@ -22,9 +22,8 @@ def short_scenario(tmp_path_factory):
 
 
 def test_env_runs_detection_each_decision(short_scenario):
-    env = HighwayEnv(short_scenario, render_mode="rgb_array",
-                     overrides={"observation": {"lane_detection": True}})
-    try:
+    with HighwayEnv(short_scenario, render_mode="rgb_array",
+                    overrides={"observation": {"lane_detection": True}}) as env:
         assert env.observation_space["ego"].shape == (9,)
         obs, info = env.reset(seed=3)
         det = info["lane_detection"]
@@ -44,13 +43,8 @@ def test_env_runs_detection_each_decision(short_scenario):
         r, g, b = (picture[:, :, k].astype(int) for k in range(3))
         assert ((r > 200) & (b > 200) & (g < r - 50)).any()
         assert not np.array_equal(picture, env.frame())
-    finally:
-        env.close()
-    plain = HighwayEnv(short_scenario)
-    try:
+    with HighwayEnv(short_scenario) as plain:
         assert plain.observation_space["ego"].shape == (6,) and plain.lane_monitor is None
-    finally:
-        plain.close()
 
 
 def test_detect_scenario_writes_scores_csv_and_overlays(tmp_path, short_scenario, capsys):

@@ -12,8 +12,7 @@ import pytest
 from lanesim.lanes.truth import LaneTruth, chain_boundaries
 from lanesim.lanes.types import ego_lane
 from lanesim.render import BirdsEyeRenderer
-
-from .conftest import ego_at, ego_on_lane
+from tests.scene import ego_on_lane, road_ego_at
 
 MPP = 0.3125
 
@@ -46,7 +45,7 @@ def test_boundaries_chain_across_edges_and_junction_gaps(highway3, lanedrop):
 def test_frame_truth_on_a_straight_road_has_known_columns(highway3, highway3_renderer):
     truth = LaneTruth(highway3)
     # Middle lane of e1 (y = 0, heading east); left of the heading is north (+y).
-    ego = ego_at((1500.0, 0.0), 90.0)
+    ego = road_ego_at((1500.0, 0.0), 90.0)
     t = truth.frame(highway3_renderer, ego)
     cols = sorted(float(np.nanmean(b.u)) for b in t.boundaries)
     assert cols == pytest.approx([160 - 5.25 / MPP, 160 - 1.75 / MPP,
@@ -57,9 +56,9 @@ def test_frame_truth_on_a_straight_road_has_known_columns(highway3, highway3_ren
     assert (t.ego_lane_index, t.lane_count) == (1, 3)
     assert t.ego_offset_m == pytest.approx(0.0, abs=1e-9)
     # 0.8 m left of the lane centre: offset +0.8 (SUMO's sign); rightmost lane is 0.
-    t = truth.frame(highway3_renderer, ego_at((1500.0, 0.8), 90.0))
+    t = truth.frame(highway3_renderer, road_ego_at((1500.0, 0.8), 90.0))
     assert t.ego_offset_m == pytest.approx(0.8)
-    t = truth.frame(highway3_renderer, ego_at((1500.0, -3.5), 90.0))
+    t = truth.frame(highway3_renderer, road_ego_at((1500.0, -3.5), 90.0))
     assert (t.ego_lane_index, t.lane_count) == (0, 3)
 
 
@@ -68,7 +67,7 @@ def test_truth_agrees_with_the_painted_pixels(highway3, highway3_renderer):
     truth = LaneTruth(highway3)
     for y in (0.0, 0.13, -0.21):
         for heading in (90.0, 270.0):
-            ego = ego_at((1500.3, y), heading)
+            ego = road_ego_at((1500.3, y), heading)
             gray = cv2.cvtColor(highway3_renderer.render(ego), cv2.COLOR_RGB2GRAY).astype(float)
             t = truth.frame(highway3_renderer, ego)
             for b in t.boundaries:

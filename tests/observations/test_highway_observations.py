@@ -134,15 +134,12 @@ def test_time_to_collision_bins(road):
 def test_env_with_highway_env_observations_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 
-    env = HighwayEnv("highway3/light", overrides={
+    with HighwayEnv("highway3/light", overrides={
         "episode": {"duration_s": 10.0},
         "observation": {"image": False, "sensor": False, "ego": False, "kinematics": True,
-                        "occupancy_grid": True, "time_to_collision": True}})
-    try:
+                        "occupancy_grid": True, "time_to_collision": True}}) as env:
         check_env(env, skip_render_check=True)
         obs, _ = env.reset(seed=4)
         assert set(obs) == {"kinematics", "occupancy_grid", "time_to_collision"}
         assert obs["kinematics"][0, 0] == 1  # the ego row
         assert obs["occupancy_grid"][0, 5, 5] == 1 and obs["occupancy_grid"][3].any()
-    finally:
-        env.close()

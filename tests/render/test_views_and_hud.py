@@ -79,10 +79,9 @@ def test_hud_sits_beside_the_road_and_shows_its_lines():
 def test_render_has_the_hud_and_road_up_by_default_and_options_turn_them_off():
     short = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
     plain = RenderOptions(view="heading_up", hud=False)
-    env = HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short)
-    off = HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short,
-                     render_options=plain)
-    try:
+    with (HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short) as env,
+          HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short,
+                     render_options=plain) as off):
         for e in (env, off):
             e.reset(seed=2)
             e.step(Action.FASTER)
@@ -92,8 +91,5 @@ def test_render_has_the_hud_and_road_up_by_default_and_options_turn_them_off():
         r0, r1, c0, c1 = changed_box(env.frame(), framed)
         assert r0 < 10 and r1 < 120  # the HUD panel at the top; the road below unchanged
         assert abs(env.snapshot.time_s - off.snapshot.time_s) < 1e-9
-    finally:
-        env.close()
-        off.close()
     with pytest.raises(LanesimError, match="view"):
         dataclasses.replace(RenderOptions(), view="north_up")
