@@ -122,7 +122,14 @@ def _lmap(v, lo: float, hi: float):
     return 2.0 * (v - lo) / (hi - lo) - 1.0
 
 
-class KinematicsObservation:
+class _NoStack:
+    """highway-env's parts keep no frame stack: a reset observes as any decision does."""
+
+    def reset(self, view: DecisionView) -> np.ndarray:
+        return self.observe(view)
+
+
+class KinematicsObservation(_NoStack):
     key = "kinematics"
 
     def __init__(self, cfg: ObservationConfig, road: RoadFrame) -> None:
@@ -139,9 +146,6 @@ class KinematicsObservation:
 
     def space(self) -> spaces.Space:
         return spaces.Box(self._low, self._high, dtype=np.float32)
-
-    def reset(self, view: DecisionView) -> np.ndarray:
-        return self.observe(view)
 
     def observe(self, view: DecisionView) -> np.ndarray:
         ego = view.ego
@@ -175,7 +179,7 @@ class KinematicsObservation:
         return out
 
 
-class OccupancyGridObservation:
+class OccupancyGridObservation(_NoStack):
     key = "occupancy_grid"
 
     def __init__(self, cfg: ObservationConfig, road: RoadFrame) -> None:
@@ -195,9 +199,6 @@ class OccupancyGridObservation:
 
     def space(self) -> spaces.Space:
         return spaces.Box(-1.0, 1.0, (len(self.features), *self.shape), np.float32)
-
-    def reset(self, view: DecisionView) -> np.ndarray:
-        return self.observe(view)
 
     def observe(self, view: DecisionView) -> np.ndarray:
         ego = view.ego
@@ -251,7 +252,7 @@ def _lane_segments(network: RoadNetwork):
     return a, b, w, (a + b) / 2, np.hypot(*(b - a).T) / 2
 
 
-class TimeToCollisionObservation:
+class TimeToCollisionObservation(_NoStack):
     key = "time_to_collision"
 
     def __init__(self, cfg: ObservationConfig, road: RoadFrame, decision_interval_s: float,
@@ -263,9 +264,6 @@ class TimeToCollisionObservation:
 
     def space(self) -> spaces.Space:
         return spaces.Box(0.0, 1.0, (3, 3, self.bins), np.float32)
-
-    def reset(self, view: DecisionView) -> np.ndarray:
-        return self.observe(view)
 
     def observe(self, view: DecisionView) -> np.ndarray:
         ego, nb = view.ego, view.snapshot.neighbours
