@@ -9,7 +9,7 @@ exist, or while one is in progress, is executed as IDLE and flagged.
 
 from __future__ import annotations
 
-from enum import IntEnum
+from enum import IntEnum, StrEnum
 
 import numpy as np
 
@@ -20,6 +20,27 @@ class Action(IntEnum):
     LANE_RIGHT = 2
     FASTER = 3
     SLOWER = 4
+
+
+class EgoDriver(StrEnum):
+    """Who drives the ego: the agent's actions, or SUMO's own models (the baselines)."""
+
+    AGENT = "agent"
+    """The actions drive, with or without SUMO's safety checks (``ego.safety``)."""
+    SUMO = "sumo"
+    """SUMO's Krauss car-following and LC2013 lane changes; actions are ignored."""
+    SUMO_KEEP_LANE = "sumo_keep_lane"
+    """SUMO's speed control, only the lane changes the route forces; actions ignored."""
+
+    @property
+    def agent_drives(self) -> bool:
+        return self is EgoDriver.AGENT
+
+    def control_mode(self, safety: str) -> str:
+        """The mode :meth:`lanesim.sumo.Simulation.set_control` takes for this driver."""
+        if self is EgoDriver.AGENT:
+            return safety
+        return "sumo_driver" if self is EgoDriver.SUMO else "sumo_keep_lane"
 
 
 #: Lane-index direction of each lane-change action (SUMO: index 0 is rightmost).

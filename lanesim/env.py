@@ -90,7 +90,7 @@ import numpy as np
 from gymnasium import spaces
 
 import lanesim
-from lanesim.actions import LANE_DIRECTION, Action, action_mask
+from lanesim.actions import LANE_DIRECTION, Action, EgoDriver, action_mask
 from lanesim.errors import LanesimError
 from lanesim.highway_observations import RoadFrame, highway_parts
 from lanesim.hud import HudState, draw_hud
@@ -109,7 +109,10 @@ from lanesim.window import RouteCoordinates, TrafficWindow
 
 EGO_ID = "ego"
 SUMO_SEED_RANGE = 2**31 - 1
-EGO_DRIVERS = ("agent", "sumo", "sumo_keep_lane")
+EGO_DRIVERS = tuple(EgoDriver)
+#: Episode-end reasons that terminate the episode, and those that truncate it (bootstrap).
+_TERMINAL = frozenset({"collision", "arrived"})
+_TRUNCATING = frozenset({"teleport", "error", "timeout"})
 #: A lateral offset above this (m) means the ego is between lanes.
 _OFF_CENTRE_M = 0.05
 
@@ -140,7 +143,7 @@ class HighwayEnv(gym.Env):
             self.scenario = load_scenario(scenario, overrides)
         sc = self.scenario
         self.render_mode = render_mode
-        self.ego_driver = ego_driver
+        self.ego_driver = EgoDriver(ego_driver)
         self.metadata = {**self.metadata,
                          "render_fps": round(1.0 / sc.episode.decision_interval_s)}
         self.network = _network(sc.network_file)
@@ -209,12 +212,7 @@ class HighwayEnv(gym.Env):
         depart = min(sc.ego.depart_pos_m, first_edge.length_m - 1.0)
         snap = self._sim.add_ego(EGO_ID, self.route, EGO_TYPE_ID, lane, depart,
                                  context_range_m=max(sc.observation.reach_m, 100.0))
-        if self.ego_driver == "agent":
-            self._sim.set_control(sc.ego.safety)
-        elif self.ego_driver == "sumo":
-            self._sim.set_control("sumo_driver")
-        else:
-            self._sim.set_control("sumo_keep_lane")
+        self._sim.set_control(self.ego_driver.control_mode(sc.ego.safety))
         if self._window is not None:
             self._window.start(self._sim, EGO_ID, snap.ego, snap.time_s)
         self._snap, self._ego = snap, snap.ego
@@ -226,7 +224,7 @@ class HighwayEnv(gym.Env):
         if self.lane_monitor is not None:
             self.lane_monitor.reset()
         self.target_speed_mps = min(snap.ego.speed_mps, sc.ego.max_speed_mps)
-        if self.ego_driver == "agent":
+        if self.ego_driver.agent_drives:
             self._sim.set_target_speed(self.target_speed_mps)
         self._lane_count = first_edge.lane_count
         self.kpi = KpiTracker(self.network, self.route)
@@ -250,20 +248,7 @@ class HighwayEnv(gym.Env):
         action = Action(int(action))
         before = self._ego
         flags = {"invalid_action": False, "refused": False, "lane_change_started": False}
-        direction = 0
-        if self.ego_driver == "agent":
-            mask = self._mask()
-            if action in LANE_DIRECTION:
-                if mask[action]:
-                    direction = LANE_DIRECTION[action]
-                    self._sim.change_lane(direction, sc.episode.decision_interval_s)
-                else:
-                    flags["invalid_action"] = True
-            elif action in (Action.FASTER, Action.SLOWER):
-                step = sc.ego.speed_step_mps if action == Action.FASTER else -sc.ego.speed_step_mps
-                self.target_speed_mps = float(np.clip(self.target_speed_mps + step, 0.0,
-                                                      sc.ego.max_speed_mps))
-                self._sim.set_target_speed(self.target_speed_mps)
+        direction = self._apply(action, flags) if self.ego_driver.agent_drives else 0
         snap = self._sim.advance(sc.steps_per_decision)
         if self._window is not None and snap.ego is not None:
             self._window.maintain(snap.ego, snap.time_s)
@@ -276,38 +261,15 @@ class HighwayEnv(gym.Env):
                     if snap.ego.road_id in self.network.edges else self._lane_count
         self.kpi.update(snap)
         self._steps += 1
-        ego = self._ego
-        if direction:
-            started = _lane_change_started(before, ego, direction)
-            flags["lane_change_started"] = started
-            flags["refused"] = not started
-        elif self.ego_driver != "agent":
-            flags["lane_change_started"] = (ego.lane_id != before.lane_id
-                                            and ego.road_id == before.road_id)
-        outcome = DecisionOutcome(
-            speed_mps=ego.speed_mps, max_speed_mps=sc.ego.max_speed_mps,
-            collided=bool(snap.collisions), lane_change_started=flags["lane_change_started"],
-            lane_centre_distance_m=abs(ego.lateral_offset_m),
-            request_refused=flags["refused"] or flags["invalid_action"])
-        terms = reward_terms(sc.reward, outcome)
+        self._note_lane_change(before, direction, flags)
+        terms = self._reward_terms(snap, flags)
         reward = float(sum(terms.values()))
         self._return += reward
         self._last_action, self._last_reward = action.name, reward
         for k, v in terms.items():
             self._term_sums[k] += v
-
-        terminated = truncated = False
-        reason = None
-        if snap.collisions:
-            terminated, reason = True, "collision"
-        elif snap.ego_arrived:
-            terminated, reason = True, "arrived"
-        elif snap.ego_teleported:
-            truncated, reason = True, "teleport"
-        elif snap.ego is None:
-            truncated, reason = True, "error"  # the ego vanished without SUMO saying why
-        elif snap.time_s - self.kpi.start_time_s >= sc.episode.duration_s - 1e-9:
-            truncated, reason = True, "timeout"
+        reason = self._end_reason(snap)
+        terminated, truncated = reason in _TERMINAL, reason in _TRUNCATING
         view = self._view()
         observation = {p.key: p.observe(view) for p in self._parts}
         info = self._info(view, flags)
@@ -317,6 +279,59 @@ class HighwayEnv(gym.Env):
             info["reason"] = reason
             info["kpi"] = self._kpi_row(reason)
         return observation, reward, terminated, truncated, info
+
+    # -- the parts of a step ------------------------------------------------
+
+    def _apply(self, action: Action, flags: dict) -> int:
+        """The agent's action: a lane-change request (its direction, 0 for none) or a
+        new target speed; an impossible lane change is an IDLE, flagged."""
+        sc = self.scenario
+        if action in LANE_DIRECTION:
+            if self._mask()[action]:
+                direction = LANE_DIRECTION[action]
+                self._sim.change_lane(direction, sc.episode.decision_interval_s)
+                return direction
+            flags["invalid_action"] = True
+        elif action in (Action.FASTER, Action.SLOWER):
+            step = sc.ego.speed_step_mps if action == Action.FASTER else -sc.ego.speed_step_mps
+            self.target_speed_mps = float(np.clip(self.target_speed_mps + step, 0.0,
+                                                  sc.ego.max_speed_mps))
+            self._sim.set_target_speed(self.target_speed_mps)
+        return 0
+
+    def _note_lane_change(self, before: EgoState, direction: int, flags: dict) -> None:
+        """Flag a lane change that started this decision, and a request SUMO refused."""
+        ego = self._ego
+        if direction:
+            started = _lane_change_started(before, ego, direction)
+            flags["lane_change_started"] = started
+            flags["refused"] = not started
+        elif not self.ego_driver.agent_drives:
+            flags["lane_change_started"] = (ego.lane_id != before.lane_id
+                                            and ego.road_id == before.road_id)
+
+    def _reward_terms(self, snap: Snapshot, flags: dict) -> dict[str, float]:
+        sc, ego = self.scenario, self._ego
+        return reward_terms(sc.reward, DecisionOutcome(
+            speed_mps=ego.speed_mps, max_speed_mps=sc.ego.max_speed_mps,
+            collided=bool(snap.collisions), lane_change_started=flags["lane_change_started"],
+            lane_centre_distance_m=abs(ego.lateral_offset_m),
+            request_refused=flags["refused"] or flags["invalid_action"]))
+
+    def _end_reason(self, snap: Snapshot) -> str | None:
+        """Why the episode ends after this decision (None: it goes on). A crash or the
+        route's end terminates it; a teleport, a vanished ego or the time limit truncate it."""
+        if snap.collisions:
+            return "collision"
+        if snap.ego_arrived:
+            return "arrived"
+        if snap.ego_teleported:
+            return "teleport"
+        if snap.ego is None:
+            return "error"  # the ego vanished without SUMO saying why
+        if snap.time_s - self.kpi.start_time_s >= self.scenario.episode.duration_s - 1e-9:
+            return "timeout"
+        return None
 
     # -- helpers -------------------------------------------------------------
 
@@ -358,7 +373,7 @@ class HighwayEnv(gym.Env):
         return abs(self._ego.lateral_offset_m) > _OFF_CENTRE_M
 
     def _mask(self) -> np.ndarray:
-        if self.ego_driver != "agent":
+        if not self.ego_driver.agent_drives:
             mask = np.zeros(len(Action), dtype=np.int8)
             mask[Action.IDLE] = 1
             return mask
@@ -408,7 +423,7 @@ class HighwayEnv(gym.Env):
             "reason": reason, "steps": self._steps,
             "sim_time_s": round(self.kpi.elapsed_s, 6), "return": self._return,
             **{f"reward_{k}": v for k, v in self._term_sums.items()},
-            "safety": self.scenario.ego.safety if self.ego_driver == "agent" else "sumo",
+            "safety": self.scenario.ego.safety if self.ego_driver.agent_drives else "sumo",
             "wall_time_s": time.perf_counter() - self._wall_start,
             "sumo_version": sumo_version(), "lanesim_version": lanesim.__version__,
         })
