@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from lanesim.config import check_values
 from lanesim.errors import LanesimError
 
 #: Worn paint is cut into pieces about this long (world metres).
@@ -63,10 +64,7 @@ class Augmentation:
             ("shadow_darkness", 0.0 <= self.shadow_darkness <= 1.0, "between 0 and 1"),
             ("occluders", self.occluders >= 0, "zero or more"),
         ]
-        for name, ok, allowed in checks:
-            if not ok:
-                raise LanesimError(f"augmentation: {name}", f"bad value {getattr(self, name)!r}",
-                                   f"must be {allowed}")
+        check_values("augmentation", self, checks)
 
     @property
     def per_frame(self) -> bool:

@@ -32,6 +32,18 @@ def option(default: Any = dataclasses.MISSING, *, doc: str, min: float | None = 
     return dataclasses.field(default=default, metadata=meta)
 
 
+def check_values(where: str, obj: Any, checks: list[tuple[str, bool, str]]) -> None:
+    """Raise a LanesimError naming the first field of ``obj`` whose check failed.
+
+    ``checks`` are (field, ok, what is allowed): the rules of configs built in
+    Python (render options, augmentation, lane detection) rather than from TOML.
+    """
+    for name, ok, allowed in checks:
+        if not ok:
+            raise LanesimError(f"{where}: {name}", f"bad value {getattr(obj, name)!r}",
+                               f"must be {allowed}")
+
+
 def read_toml(path: Path) -> dict:
     """Parse a TOML file; a syntax error names the file, line and column."""
     if not path.is_file():

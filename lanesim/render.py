@@ -37,6 +37,7 @@ from lanesim.augment import (
     occluder_quads,
     wear_pieces,
 )
+from lanesim.config import check_values
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork, offset_polyline
 from lanesim.sumo import EgoState, Neighbours
@@ -104,10 +105,7 @@ class RenderOptions:
             ("tile_cache_mb", self.tile_cache_mb > 0, "positive"),
             ("view", self.view in VIEWS, f"one of {', '.join(VIEWS)}"),
         ]
-        for name, ok, allowed in checks:
-            if not ok:
-                raise LanesimError(f"render options: {name}",
-                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+        check_values("render options", self, checks)
         colours = {"background_rgb": self.background_rgb, "road_rgb": self.road_rgb,
                    "marking_rgb": self.marking_rgb, "car_rgb": self.car_rgb,
                    "ego_rgb": self.ego_rgb,

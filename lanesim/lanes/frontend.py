@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lanesim.errors import LanesimError
+from lanesim.config import check_values
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,7 @@ class FrontEndConfig:
         ]
 
     def _check(self, checks: list[tuple[str, bool, str]]) -> None:
-        """Raise a LanesimError naming the first field whose check fails."""
-        for name, ok, allowed in checks:
-            if not ok:
-                raise LanesimError(f"{self._where}: {name}",
-                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+        check_values(self._where, self, checks)
 
 
 def blurred_gray(frame: np.ndarray, kernel_px: int) -> np.ndarray:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lanesim.errors import LanesimError
+from lanesim.config import check_values
 from lanesim.lanes.truth import FrameTruth
 from lanesim.lanes.types import LaneDetection
 
@@ -54,10 +54,7 @@ class ScoreConfig:
                   ("tusimple_px_at_1280", self.tusimple_px_at_1280 > 0, "positive"),
                   ("match_ratio", 0 < self.match_ratio <= 1, "in (0, 1]"),
                   ("min_true_points", self.min_true_points >= 1, "at least 1")]
-        for name, ok, allowed in checks:
-            if not ok:
-                raise LanesimError(f"score config: {name}",
-                                   f"bad value {getattr(self, name)!r}", f"must be {allowed}")
+        check_values("score config", self, checks)
 
     def tolerances_px(self, width_px: int, metres_per_pixel: float) -> tuple[float, float]:
         """(metric tolerance, TuSimple tolerance) in pixels of a frame this wide."""
