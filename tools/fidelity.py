@@ -331,6 +331,9 @@ def get_options(args: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--duration", type=float, default=None,
                         help="episode.duration_s for every config (default: the scenario's)")
     parser.add_argument("--out", type=Path, default=Path("runs/fidelity"))
+    parser.add_argument("--reuse", action="append", default=[], metavar="NAME",
+                        help="read this config's rows from an earlier run's CSV instead of "
+                        "running it again (e.g. the slow reference)")
     parser.add_argument("--rescore", action="store_true", help="run nothing: print the "
                         "tables from the CSVs the same command wrote before")
     return parser.parse_args(args)
@@ -353,6 +356,14 @@ def main(options: argparse.Namespace) -> int:
         return report(options.scenario, seeds, results, speed)
     with multiprocessing.get_context("spawn").Pool(options.workers, _init_worker) as pool:
         for name, overrides in configs.items():
+            if name in options.reuse:  # rows of an earlier run with the same seeds
+                with csv_path[name].open(newline="") as f:
+                    results[name] = list(csv.DictReader(f))
+                if sorted({int(r["seed"]) for r in results[name]}) != seeds:
+                    print(f"{name}: {csv_path[name]} holds other seeds; run it again")
+                    return 2
+                speed[name] = f"rows from {csv_path[name]}"
+                continue
             tasks = [(name, options.scenario, merge(common, overrides), agent, seed)
                      for agent in DRIVERS for seed in seeds]
             start = time.perf_counter()
