@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -175,6 +176,28 @@ class _PolygonSet:
                               & (b[:, 3] >= y0))
 
 
+#: Road-tile caches by (network, options, supersampled); the least recent go first.
+_TILE_CACHES: OrderedDict[tuple, OrderedDict] = OrderedDict()
+_MAX_TILE_CACHES = 8
+
+
+def _mtime_ns(path) -> int:
+    try:
+        return os.stat(path).st_mtime_ns
+    except OSError:
+        return 0
+
+
+def _shared_tiles(key: tuple) -> OrderedDict:
+    cache = _TILE_CACHES.get(key)
+    if cache is None:
+        cache = _TILE_CACHES[key] = OrderedDict()
+        if len(_TILE_CACHES) > _MAX_TILE_CACHES:
+            _TILE_CACHES.popitem(last=False)
+    _TILE_CACHES.move_to_end(key)
+    return cache
+
+
 class BirdsEyeRenderer:
     """Renders ego-centred, heading-up RGB frames of one network (see the module doc)."""
 
@@ -195,7 +218,11 @@ class BirdsEyeRenderer:
         self.tile_px = 256 * math.ceil(need_px / 256)
         tile_bytes = self.tile_px * self.tile_px * 3
         self._max_tiles = max(4, int(opt.tile_cache_mb * 2**20 // tile_bytes))
-        self._tiles: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+        # Shared by every renderer of the same road drawn the same way in this
+        # process: a new env (an evaluation env, the next batch task) starts warm.
+        # (The file's mtime is in the key: a network rebuilt in place is drawn anew.)
+        self._tiles = _shared_tiles((str(network.path), _mtime_ns(network.path), repr(opt),
+                                     tile_source is not None))
         self._blank = np.empty((self.tile_px, self.tile_px, 3), np.uint8)
         self._blank[:] = opt.background_rgb
         self._blank.flags.writeable = False  # shared by every tile with no road on it
