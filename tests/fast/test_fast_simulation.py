@@ -180,3 +180,13 @@ def test_the_window_drives_every_bundled_road(scenario):
                 break
     assert info["reason"] in ("timeout", "arrived")
     assert info["kpi"]["distance_m"] > 300
+
+
+def test_a_non_whole_step_interval_is_one_line_from_the_cli(run_cli, tmp_path):
+    scenario = tmp_path / "odd.toml"
+    scenario.write_text('[network]\nname = "highway3"\n\n[episode]\n'
+                        "step_length_s = 0.1\ndecision_interval_s = 0.15\n")
+    result = run_cli("run", scenario, "--out", tmp_path / "out")
+    assert result.status == 2
+    assert "not a whole number of SUMO steps" in result.error_line()
+    assert not (tmp_path / "out").exists()
