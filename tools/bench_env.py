@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lanesim.atomic import atomic_path
 from lanesim.env import HighwayEnv
 from lanesim.kpi import KpiTracker
 from lanesim.render import BirdsEyeRenderer
@@ -216,7 +217,8 @@ def plot(lengths: list[float], rates: dict[str, list[float]], path: Path) -> Non
     ax.set_title("lanesim env cost against road length")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 
