@@ -173,10 +173,6 @@ class TrafficWindow:
         self.inserted = self.refused = 0
         self.maintain(ego, time_s)
 
-    @property
-    def ghost_count(self) -> int:
-        return len(self._ghosts)
-
     def maintain(self, ego: EgoState, time_s: float) -> None:
         """Once a second of simulated time: move vehicles out of and into SUMO."""
         if time_s + 1e-9 < self._next_s:

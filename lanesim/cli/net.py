@@ -27,7 +27,6 @@ from lanesim.errors import LanesimError
 from lanesim.network import Edge, RoadNetwork
 from lanesim.sumo import binaries
 
-
 NET_HELP = "a .net.xml file, a folder holding one, or a bundled road (e.g. highway3)"
 
 
