@@ -7,10 +7,11 @@ lane drops look continuous), lane markings dashed or solid as
 :attr:`RoadNetwork.boundaries <lanesim.network.RoadNetwork.boundaries>` says,
 and vehicles as oriented rectangles coloured by type with the ego highlighted.
 The road never changes, so it is rasterised once at render scale into
-world-aligned square tiles (built lazily, kept in a bounded LRU cache); a frame
-is one ``cv2.warpAffine`` out of the 2×2 mosaic of tiles under the view, plus
-the vehicles. Lane detection scores itself against the network's lanes through
-:meth:`BirdsEyeRenderer.world_to_pixel`, which is the frame's own transform.
+world-aligned square tiles (:mod:`lanesim.road_tiles`: built lazily, kept in a
+bounded LRU cache); a frame is one ``cv2.warpAffine`` out of the 2×2 mosaic of
+tiles under the view, plus the vehicles. Lane detection scores itself against
+the network's lanes through :meth:`BirdsEyeRenderer.world_to_pixel`, which is
+the frame's own transform.
 Pure numpy/OpenCV: no SUMO, no display.
 
 Pixel convention (OpenCV's): column ``u`` grows right, row ``v`` grows down,
@@ -23,8 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -36,11 +35,11 @@ from lanesim.augment import (
     apply_frame_effects,
     line_samples,
     occluder_quads,
-    wear_pieces,
 )
 from lanesim.config import check_values
 from lanesim.errors import LanesimError
-from lanesim.network import RoadNetwork, offset_polyline
+from lanesim.network import RoadNetwork
+from lanesim.road_tiles import RoadTiles
 from lanesim.sumo import EgoState, Neighbours
 
 RGB = tuple[int, int, int]
@@ -117,126 +116,24 @@ class RenderOptions:
                                    "give three integers 0-255 (R, G, B)")
 
 
-def _strip_polygon(centre_line: np.ndarray, width: float) -> np.ndarray:
-    """Outline of a band of ``width`` around a polyline: left side out, right side back."""
-    left = offset_polyline(centre_line, width / 2)
-    right = offset_polyline(centre_line, -width / 2)
-    return np.concatenate([left, right[::-1]])
-
-
-def _dash_pieces(points: np.ndarray, dash_m: float, gap_m: float) -> list[np.ndarray]:
-    """Cut a polyline into dashes; the pattern starts at the line's first point.
-
-    Phase from the line's own start ties the dashes to the world, so they scroll
-    with the road rather than sticking to the view.
-    """
-    seg_len = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg_len)])
-    total = float(arc[-1])
-    pieces = []
-    start = 0.0
-    while start < total:
-        end = min(start + dash_m, total)
-        inner = (arc > start) & (arc < end)
-        s = np.concatenate([[start], arc[inner], [end]])
-        pieces.append(np.stack([np.interp(s, arc, points[:, 0]),
-                                np.interp(s, arc, points[:, 1])], axis=1))
-        start += dash_m + gap_m
-    return pieces
-
-
-def _length_m(points: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
-
-
-def _bbox(polygon: np.ndarray) -> tuple[float, float, float, float]:
-    lo, hi = polygon.min(axis=0), polygon.max(axis=0)
-    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
-
-
-class _PolygonSet:
-    """Polygons in global raster pixels with their bounding boxes, for per-tile culling.
-
-    ``strength`` (0..1 per polygon, default 1) is how much of the fill colour it
-    lays down: worn paint.
-    """
-
-    def __init__(self, polygons: list[np.ndarray], strength: list[float] | None = None) -> None:
-        self.polygons = polygons
-        self.boxes = (np.array([_bbox(p) for p in polygons]) if polygons
-                      else np.zeros((0, 4)))
-        self.strength = strength if strength is not None else [1.0] * len(polygons)
-        # Wider than tall: mostly horizontal edges, which OpenCV's anti-aliased fill
-        # snaps to whole rows; these are filled transposed (see _paint).
-        self.flat = [(b[2] - b[0]) > (b[3] - b[1]) for b in self.boxes]
-
-    def within(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
-        b = self.boxes
-        return np.flatnonzero((b[:, 0] <= x1) & (b[:, 2] >= x0) & (b[:, 1] <= y1)
-                              & (b[:, 3] >= y0))
-
-
-#: Road-tile caches by (network, options, supersampled); the least recent go first.
-_TILE_CACHES: OrderedDict[tuple, OrderedDict] = OrderedDict()
-_MAX_TILE_CACHES = 8
-
-
-def _mtime_ns(path) -> int:
-    try:
-        return os.stat(path).st_mtime_ns
-    except OSError:
-        return 0
-
-
-def _shared_tiles(key: tuple) -> OrderedDict:
-    cache = _TILE_CACHES.get(key)
-    if cache is None:
-        cache = _TILE_CACHES[key] = OrderedDict()
-        if len(_TILE_CACHES) > _MAX_TILE_CACHES:
-            _TILE_CACHES.popitem(last=False)
-    _TILE_CACHES.move_to_end(key)
-    return cache
-
-
 class BirdsEyeRenderer:
     """Renders ego-centred, heading-up RGB frames of one network (see the module doc)."""
 
     def __init__(self, network: RoadNetwork, options: RenderOptions | None = None,
                  tile_source: BirdsEyeRenderer | None = None) -> None:
         self.network = network
-        # Road tiles drawn by a renderer of a finer, whole-number scale, averaged down.
-        self._tile_source = tile_source
-        self._supersample = 1 if tile_source is None else round(
-            self.options_scale(options, tile_source))
         self.options = options or RenderOptions()
         opt = self.options
         self.size_px = int(opt.size_px)
         self.metres_per_pixel = float(opt.metres_per_pixel)
-        # A tile must hold the rotated view's bounding box (its diagonal at 45°) plus
-        # the interpolation margin, so that any view falls within a 2×2 block of tiles.
-        need_px = math.ceil(self.size_px * math.sqrt(2)) + 4
-        self.tile_px = 256 * math.ceil(need_px / 256)
-        tile_bytes = self.tile_px * self.tile_px * 3
-        self._max_tiles = max(4, int(opt.tile_cache_mb * 2**20 // tile_bytes))
-        # Shared by every renderer of the same road drawn the same way in this
-        # process: a new env (an evaluation env, the next batch task) starts warm.
-        # (The file's mtime is in the key: a network rebuilt in place is drawn anew.)
-        self._tiles = _shared_tiles((str(network.path), _mtime_ns(network.path), repr(opt),
-                                     tile_source is not None))
-        self._blank = np.empty((self.tile_px, self.tile_px, 3), np.uint8)
-        self._blank[:] = opt.background_rgb
-        self._blank.flags.writeable = False  # shared by every tile with no road on it
-        self._mosaic = np.empty((2 * self.tile_px, 2 * self.tile_px, 3), np.uint8)
-        self._mosaic_key: tuple[int, int] | None = None
-        self._road, self._markings = self._road_polygons()
+        # Road tiles drawn by a renderer of a finer, whole-number scale, averaged down.
+        self.tiles = RoadTiles(network, opt, self.size_px,
+                               tile_source.tiles if tile_source is not None else None)
+        self.tile_px = self.tiles.tile_px
         self._type_colour: dict[str, RGB] = {}
         self._ego_quads: dict[tuple[float, float], np.ndarray] = {}
         self._occluder_lines: np.ndarray | None = None
         self.reseed(opt.augment.seed)
-
-    @staticmethod
-    def options_scale(options: RenderOptions | None, finer: BirdsEyeRenderer) -> float:
-        return (options or RenderOptions()).metres_per_pixel / finer.metres_per_pixel
 
     def reseed(self, seed: int) -> None:
         """Restart the per-frame augmentation from ``seed`` (the wear pattern stays)."""
@@ -244,11 +141,8 @@ class BirdsEyeRenderer:
 
     @property
     def cached_tile_count(self) -> int:
-        """Road tiles held in the cache now (bounded by ``options.tile_cache_mb``).
-
-        Tiles with no road on them are not stored: they all share one blank tile.
-        """
-        return len(self._tiles)
+        """Road tiles held in the cache now (bounded by ``options.tile_cache_mb``)."""
+        return self.tiles.cached_tile_count
 
     # -- transforms ----------------------------------------------------------
 
@@ -313,7 +207,7 @@ class BirdsEyeRenderer:
         gx_min = min(gx0 + u * cos - v * sin for u, v in corners)
         gy_min = min(gy0 + u * sin + v * cos for u, v in corners)
         key = (math.floor(gx_min / self.tile_px), math.floor(gy_min / self.tile_px))
-        mosaic = self._mosaic_at(key)
+        mosaic = self.tiles.mosaic_at(key)
         ox, oy = key[0] * self.tile_px, key[1] * self.tile_px
         to_mosaic = np.array([[cos, -sin, gx0 - ox], [sin, cos, gy0 - oy]])
         frame = cv2.warpAffine(mosaic, to_mosaic, (size, size),
@@ -399,125 +293,6 @@ class BirdsEyeRenderer:
                            if lowered.startswith(prefix.lower())), self.options.car_rgb)
             self._type_colour[type_id] = colour
         return colour
-
-    # -- the road layer --------------------------------------------------------
-
-    def _road_polygons(self) -> tuple[_PolygonSet, _PolygonSet]:
-        """Road surface and marking outlines in global raster pixels, computed once."""
-        opt, ppm = self.options, 1.0 / self.metres_per_pixel
-        flip = np.array([ppm, -ppm])  # world metres → global raster pixels (y down)
-        lanes = [lane for edge in self.network.edges.values() for lane in edge.lanes]
-        lanes += self.network.internal_lanes
-        # Internal lanes of straight-through junctions often have zero length: skip them.
-        road = [_strip_polygon(lane.shape, lane.width_m) * flip
-                for lane in lanes if lane.width_m > 0 and _length_m(lane.shape) > 1e-3]
-        width_m = opt.marking_width_px * self.metres_per_pixel
-        lines = []
-        for boundary in self.network.boundaries:
-            if _length_m(boundary.points) <= 1e-3:
-                continue
-            lines += (_dash_pieces(boundary.points, opt.dash_length_m, opt.dash_gap_m)
-                      if boundary.dashed else [boundary.points])
-        pieces = [(line, 1.0) for line in lines]
-        if opt.augment.worn_markings > 0:
-            # Drawn once into the tiles: the wear is fixed to the road, seeded.
-            wear_rng = np.random.default_rng([int(opt.augment.seed) & 0xFFFFFFFF, 0])
-            pieces = wear_pieces(lines, opt.augment.worn_markings, wear_rng)
-        markings = _PolygonSet([_strip_polygon(line, width_m) * flip for line, _ in pieces],
-                               [strength for _, strength in pieces])
-        return _PolygonSet(road), markings
-
-    def _mosaic_at(self, key: tuple[int, int]) -> np.ndarray:
-        """The 2×2 block of tiles whose top-left tile is ``key``; rebuilt only when it moves."""
-        if key != self._mosaic_key:
-            t = self.tile_px
-            for dj in (0, 1):
-                for di in (0, 1):
-                    self._mosaic[dj * t:(dj + 1) * t, di * t:(di + 1) * t] = \
-                        self._tile(key[0] + di, key[1] + dj)
-            self._mosaic_key = key
-        return self._mosaic
-
-    def _tile(self, ti: int, tj: int) -> np.ndarray:
-        tile = self._tiles.get((ti, tj))
-        if tile is not None:
-            self._tiles.move_to_end((ti, tj))
-            return tile
-        tile = self._rasterise_tile(ti, tj)
-        if tile is self._blank:
-            return tile  # finding that out is cheap; caching it would crowd out real tiles
-        self._tiles[(ti, tj)] = tile
-        if len(self._tiles) > self._max_tiles:
-            self._tiles.popitem(last=False)
-        return tile
-
-    def _rasterise_tile(self, ti: int, tj: int) -> np.ndarray:
-        t = self.tile_px
-        if self._tile_source is None:
-            return self._rasterise(ti * t, tj * t, t, self._blank)
-        # Drawn at the source's finer scale and averaged down, so that thin markings
-        # look as they do in the full frame averaged down (drawn directly at this
-        # scale, anti-aliasing would widen them to a whole pixel).
-        k = self._supersample
-        fine = self._tile_source._rasterise(ti * t * k, tj * t * k, t * k, None)
-        if fine is None:
-            return self._blank
-        return cv2.resize(fine, (t, t), interpolation=cv2.INTER_AREA)
-
-    def _rasterise(self, ox: int, oy: int, t: int, blank: np.ndarray | None) -> np.ndarray | None:
-        """The road layer of the square of side ``t`` at global raster pixel (ox, oy);
-        ``blank`` (or None) where no road touches it."""
-        box = (ox - 2, oy - 2, ox + t + 2, oy + t + 2)
-        road, marks = self._road.within(*box), self._markings.within(*box)
-        if len(road) == 0 and len(marks) == 0:
-            return blank
-        # A plain memory copy: far quicker than filling RGB.
-        tile = blank.copy() if blank is not None else np.empty((t, t, 3), np.uint8)
-        if blank is None:
-            tile[:] = self.options.background_rgb
-        origin = np.array([ox, oy], dtype=float)
-        # One fill call per polygon: lanes overlap at junctions, and a single call
-        # over several polygons fills even-odd, leaving holes where they overlap.
-        for i in road:
-            pts = np.rint((self._road.polygons[i] - origin) * _ONE).astype(np.int32)
-            cv2.fillPoly(tile, [pts], self.options.road_rgb, cv2.LINE_8, _SHIFT)
-        if len(marks):
-            self._paint(tile, marks, origin, t)
-        return tile
-
-    def _paint(self, tile: np.ndarray, marks: np.ndarray, origin: np.ndarray, t: int) -> None:
-        """Lay the markings on a tile through a coverage mask, at sub-pixel accuracy.
-
-        OpenCV's anti-aliased fill is exact across columns but snaps an edge that
-        runs along a row to the whole row, which put paint on east-west roads up
-        to half a pixel off. Polygons wider than tall are therefore filled in a
-        transposed mask, where their long edges run down the columns.
-        """
-        markings = self._markings
-        # Only the window the markings cover: a road crosses a tile as a narrow band.
-        box = markings.boxes[marks]
-        x0, y0 = (max(int(math.floor(v)) - 2, 0) for v in box[:, :2].min(axis=0) - origin)
-        x1, y1 = (min(int(math.ceil(v)) + 3, t) for v in box[:, 2:].max(axis=0) - origin)
-        if x1 <= x0 or y1 <= y0:
-            return
-        corner = origin + np.array([x0, y0])
-        cover = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cover_t = np.zeros((x1 - x0, y1 - y0), np.uint8)
-        for i in marks:
-            pts = np.rint((markings.polygons[i] - corner) * _ONE).astype(np.int32)
-            level = round(255 * markings.strength[i])
-            if markings.flat[i]:
-                cv2.fillPoly(cover_t, [pts[:, ::-1].copy()], level, cv2.LINE_AA, _SHIFT)
-            else:
-                cv2.fillPoly(cover, [pts], level, cv2.LINE_AA, _SHIFT)
-        np.maximum(cover, cover_t.T, out=cover)
-        window = tile[y0:y1, x0:x1]
-        painted = np.nonzero(cover)
-        alpha = cover[painted].astype(np.float32)[:, None] / 255.0
-        under = window[painted].astype(np.float32)
-        paint = np.asarray(self.options.marking_rgb, np.float32)
-        window[painted] = np.rint(under + (paint - under) * alpha).astype(np.uint8)
-
 
 def observation_renderer(network: RoadNetwork, full: RenderOptions,
                          size_px: int) -> BirdsEyeRenderer:
