@@ -15,14 +15,16 @@ arrivals included (they start as ghosts at their entry), while the cost
 follows the ego's surroundings instead of the road's length.
 
 Two approximations, checked by ``tools/fidelity.py`` against the whole road:
-outside the window a ghost keeps its speed (no car following), and a vehicle
-that re-enters at the front has lost its leader, so it is held at the speed it
-had until it is ``FRONT_HOLD_M`` inside the window, instead of speeding away.
-Vehicles enter only at least ``sensor range + 100 m`` from the ego (the
-scenario refuses a smaller window), so none appears in view. SUMO inserts a
-returning vehicle only where it fits; one that does not fit waits as a ghost
-and tries again a second later, as a vehicle queued behind the window's edge
-would.
+outside the window a ghost keeps its speed (it only falls in behind a slower
+ghost ahead in its lane, never drives through it), and a vehicle near the
+front edge has lost its real leader, so within ``FRONT_HOLD_M`` of the edge it
+follows the nearest ghost ahead in its lane (held to that ghost's speed while it
+is close) instead of speeding away. Vehicles are put back only at least the
+observation's reach + 20 m from the ego (the scenario refuses a window closer
+than the sensor range + 100 m), so none appears in view. SUMO inserts a
+returning vehicle only where it fits; one that does not fit stays a ghost and
+tries again a second later a safe gap further on, as a vehicle queued behind
+the window's edge would.
 """
 
 from __future__ import annotations
@@ -188,8 +190,9 @@ class TrafficWindow:
         ghosts.pos_m += ghosts.speed_mps * dt
         leaving = []
         waiting = vehicles.waiting() if self._pending else set()
+        # A vehicle put back last time is on the road, still waiting to enter, or
+        # (neither) has entered and left the network already.
         for vid, (r, pos, speed, lane, factor, type_id) in self._pending.items():
-            # Neither on the road nor waiting: it entered and left the network already.
             if vid not in present and vid in waiting:
                 # SUMO found no room: a vehicle took its place (one that came up behind
                 # it in the gap, say). It goes on as a ghost a safe gap further ahead.
