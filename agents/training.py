@@ -188,13 +188,18 @@ class TrainingLog:
         if fields == self.FIELDS and len(kept) == len(rows):
             return
         with atomic_open(self.path, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore")
+            writer = csv.DictWriter(f, fieldnames=self.FIELDS)
             writer.writeheader()
-            writer.writerows(kept)
+            writer.writerows(self._pick(r) for r in kept)
+
+    def _pick(self, row: dict) -> dict:
+        # training.csv is a chosen digest of each episode (its KPI row has many more
+        # columns, which go to the batch reports): the columns are picked by name.
+        return {k: row.get(k, "") for k in self.FIELDS}
 
     def episode(self, row: dict) -> None:
         with self.path.open("a", newline="") as f:
-            csv.DictWriter(f, fieldnames=self.FIELDS, extrasaction="ignore").writerow(row)
+            csv.DictWriter(f, fieldnames=self.FIELDS).writerow(self._pick(row))
         self.recent.append(row)
         if self.tb is not None:
             n = len(self.recent)

@@ -173,10 +173,10 @@ class EpisodeLog:
             return 0
         with atomic_open(self.path, "w", newline="") as f:
             # These rows were read back from the file: a column an older lanesim wrote
-            # and this one no longer has is left out of the rewrite.
-            writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+            # and this one no longer has is left out of the rewrite, by name.
+            writer = csv.DictWriter(f, fieldnames=COLUMNS)
             writer.writeheader()
-            writer.writerows(kept)
+            writer.writerows({k: r.get(k, "") for k in COLUMNS} for r in kept)
         return len(rows) - len(kept)
 
     def append(self, rows: Iterable[dict[str, Any]]) -> None:
