@@ -10,32 +10,13 @@ import time
 from pathlib import Path
 
 from tests.batch.batch_helpers import keys_of, read_rows, write_spec
+from tests.procs import alive, children
 
 SCENARIOS = ["highway3/dense", "onramp/default"]
 AGENTS = ["sumo", "random"]
 SEEDS = list(range(6))
 OVERRIDES = {"episode": {"duration_s": 30}, "traffic": {"warmup_s": 10},
              "observation": {"image": False, "sensor": False}}
-
-
-def _children(pid: int) -> list[int]:
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            found.append(int(stat.parent.name))
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 def _rows_written(path: Path) -> int:
@@ -59,7 +40,7 @@ def test_sigkill_halfway_then_resume(tmp_path):
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "the batch wrote too few rows"
             time.sleep(0.01)
-        workers = _children(proc.pid)
+        workers = children(proc.pid)
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
     finally:
@@ -73,9 +54,9 @@ def test_sigkill_halfway_then_resume(tmp_path):
     assert workers, "the batch had no worker processes"
     # Orphaned workers see their pipe close and leave after at most one episode.
     deadline = time.monotonic() + 30
-    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+    while any(alive(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not any(_alive(pid) for pid in workers)
+    assert not any(alive(pid) for pid in workers)
 
     rerun = subprocess.run(command, capture_output=True, text=True, timeout=300,
                            env={**os.environ})

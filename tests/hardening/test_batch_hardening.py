@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.batch.batch_helpers import keys_of, read_rows, write_spec
+from tests.procs import alive, descendants
 
 HERE = Path(__file__).resolve().parent
 SLEEPER = "python:stuck_agents:SleepOnSeed"
@@ -47,30 +48,6 @@ def _wait_for(condition, proc: subprocess.Popen | None = None, limit_s: float = 
             raise AssertionError(f"the batch ended early: {proc.communicate()}")
         assert time.monotonic() < deadline, "the awaited event never came"
         time.sleep(0.05)
-
-
-def _descendants(pid: int) -> list[int]:
-    children: dict[int, list[int]] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-        children.setdefault(ppid, []).append(int(stat.parent.name))
-    found, todo = [], [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            found.append(child)
-            todo.append(child)
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
 
 
 def _manifest(out: Path) -> dict:
@@ -124,7 +101,7 @@ def test_sigterm_ends_workers_and_marks_the_manifest(tmp_path, stuck_on_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         _wait_for(lambda: len(list(stuck_on_path.iterdir())) == 2, proc)
-        family = _descendants(proc.pid)
+        family = descendants(proc.pid)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -134,7 +111,7 @@ def test_sigterm_ends_workers_and_marks_the_manifest(tmp_path, stuck_on_path):
     assert err.strip().splitlines()[-1] == "lanesim: interrupted"
     assert len(family) >= 2
     # No orphan survives (one may still be on its way out when the driver returns).
-    _wait_for(lambda: not any(_alive(pid) for pid in family), limit_s=30)
+    _wait_for(lambda: not any(alive(pid) for pid in family), limit_s=30)
     record = _manifest(out)
     assert record["status"] == "interrupted" and record["runs"][-1]["status"] == "interrupted"
 
@@ -147,7 +124,7 @@ def test_a_sigkilled_run_is_marked_interrupted_by_the_next(tmp_path, run_cli, st
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         _wait_for(lambda: any(stuck_on_path.iterdir()), proc)
-        workers = _descendants(proc.pid)
+        workers = descendants(proc.pid)
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=30)
     finally:
@@ -155,7 +132,7 @@ def test_a_sigkilled_run_is_marked_interrupted_by_the_next(tmp_path, run_cli, st
             proc.kill()
     assert _manifest(out)["status"] == "running"  # what a SIGKILL leaves
     # The stuck worker does not outlive its driver (the kernel kills it with it).
-    _wait_for(lambda: not any(_alive(pid) for pid in workers), limit_s=30)
+    _wait_for(lambda: not any(alive(pid) for pid in workers), limit_s=30)
     other = write_spec(tmp_path / "other.toml", scenarios=["highway3/light"], agents=["sumo"],
                        seeds=[0])
     result = run_cli("batch", other, "--out", out)  # refused: another spec ...
