@@ -235,10 +235,17 @@ class Scenario:
 
     def replace(self, **sections) -> Scenario:
         """A copy with whole sections or section keys changed, re-validated."""
-        table = config.to_table(self)
-        for section, values in sections.items():
-            table.setdefault(section, {}).update(values)
+        table = merge_overrides(config.to_table(self), sections)
         return from_table(table_only(table), self.name, self.source, _base_dir(self.source))
+
+
+def merge_overrides(*tables: dict) -> dict:
+    """Section-wise merge of ``{section: {key: value}}`` tables, later ones winning."""
+    out: dict = {}
+    for table in tables:
+        for section, values in table.items():
+            out.setdefault(section, {}).update(values)
+    return out
 
 
 _SECTIONS = {

@@ -40,7 +40,7 @@ from lanesim.atomic import atomic_path
 from lanesim.env import HighwayEnv
 from lanesim.kpi import KpiTracker
 from lanesim.render import BirdsEyeRenderer
-from lanesim.scenario import load_scenario
+from lanesim.scenario import load_scenario, merge_overrides
 from lanesim.sensor import RaySensor
 from lanesim.sumo import Simulation
 from lanesim.window import TrafficWindow
@@ -54,14 +54,6 @@ PARTS = {"image+sensor": {"image": True, "sensor": True, "ego": True},
          "occ. grid": {"image": False, "sensor": False, "ego": True, "occupancy_grid": True},
          "ttc": {"image": False, "sensor": False, "ego": True, "time_to_collision": True}}
 WINDOW = {"behind_m": 300.0, "ahead_m": 600.0}
-
-
-def merged(*tables: dict) -> dict:
-    out: dict = {}
-    for table in tables:
-        for section, values in table.items():
-            out.setdefault(section, {}).update(values)
-    return out
 
 
 def run_env(scenario: str, overrides: dict, decisions: int, seed: int) -> dict:
@@ -244,8 +236,8 @@ def main() -> None:
     results = {}
     for label, config in configs.items():
         for parts, obs in PARTS.items():
-            r = median_of(args.repeats, run_env, SCENARIO, merged(config, {"observation": obs}),
-                          args.decisions)
+            r = median_of(args.repeats, run_env, SCENARIO,
+                          merge_overrides(config, {"observation": obs}), args.decisions)
             results[label, parts] = r
             print(f"{label:40s} {parts:13s} {r['decisions_per_s']:12.0f} "
                   f"{r['sim_s_per_s']:8.0f} {r['reset_ms']:9.1f}")
@@ -273,7 +265,8 @@ def main() -> None:
         for km, path in roads.items():
             whole = median_of(args.repeats, run_env, str(path), fast, args.decisions)
             windowed = median_of(args.repeats, run_env, str(path),
-                                 merged(fast, {"traffic": {"window": WINDOW}}), args.decisions)
+                                 merge_overrides(fast, {"traffic": {"window": WINDOW}}),
+                                 args.decisions)
             rates["whole road"].append(whole["decisions_per_s"])
             rates["window 300/600 m"].append(windowed["decisions_per_s"])
             print(f"{km:8g} {whole['decisions_per_s']:11.0f} {windowed['decisions_per_s']:8.0f}")

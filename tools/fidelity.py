@@ -39,6 +39,7 @@ import numpy as np
 from lanesim.actions import Action
 from lanesim.cli.common import format_table
 from lanesim.report.stats import t_critical
+from lanesim.scenario import merge_overrides
 
 #: baseline agent name → the env's ego driver.
 DRIVERS = {"sumo": "sumo", "keep_lane": "sumo_keep_lane"}
@@ -226,15 +227,6 @@ def run_task(task: tuple[str, str, dict, str, int]) -> dict:
 # -- the comparison --------------------------------------------------------------
 
 
-def merge(*tables: dict) -> dict:
-    """Section-wise merge of ``{section: {key: value}}`` overrides, later ones winning."""
-    out: dict = {}
-    for table in tables:
-        for section, values in table.items():
-            out.setdefault(section, {}).update(values)
-    return out
-
-
 def per_seed(rows: list[dict], agent: str, column: str, seeds: Sequence[int]) -> list[float]:
     """``column`` of ``agent``'s episodes in seed order; NaN where missing or failed.
 
@@ -341,7 +333,7 @@ def get_options(args: list[str] | None = None) -> argparse.Namespace:
 
 def main(options: argparse.Namespace) -> int:
     seeds = list(range(options.first_seed, options.first_seed + options.seeds))
-    common = merge(BASE_OVERRIDES, {"episode": {"duration_s": options.duration}}
+    common = merge_overrides(BASE_OVERRIDES, {"episode": {"duration_s": options.duration}}
                    if options.duration else {})
     configs = {"reference": REFERENCE, "shipped": {}, **dict(options.config)}
     results: dict[str, list[dict]] = {}
@@ -364,7 +356,7 @@ def main(options: argparse.Namespace) -> int:
                     return 2
                 speed[name] = f"rows from {csv_path[name]}"
                 continue
-            tasks = [(name, options.scenario, merge(common, overrides), agent, seed)
+            tasks = [(name, options.scenario, merge_overrides(common, overrides), agent, seed)
                      for agent in DRIVERS for seed in seeds]
             start = time.perf_counter()
             results[name] = rows = list(pool.imap_unordered(run_task, tasks))
