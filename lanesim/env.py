@@ -316,7 +316,8 @@ class HighwayEnv(gym.Env):
             speed_mps=ego.speed_mps, max_speed_mps=sc.ego.max_speed_mps,
             collided=bool(snap.collisions), lane_change_started=flags["lane_change_started"],
             lane_centre_distance_m=abs(ego.lateral_offset_m),
-            request_refused=flags["refused"] or flags["invalid_action"]))
+            request_refused=flags["refused"] or flags["invalid_action"],
+            leader_gap_m=ego.leader_gap_m))
 
     def _end_reason(self, snap: Snapshot) -> str | None:
         """Why the episode ends after this decision (None: it goes on). A crash or the

@@ -22,6 +22,7 @@ import numpy as np
 import lanesim
 from lanesim.atomic import atomic_open, atomic_path
 from lanesim.env import HighwayEnv
+from lanesim.errors import LanesimError
 from lanesim.lanes.monitor import KPI_COLUMNS as LANE_DETECTION_COLUMNS
 from lanesim.lanes.monitor import LaneMonitor
 from lanesim.rewards import TERMS
@@ -148,8 +149,29 @@ class EpisodeLog:
             return list(csv.DictReader(f))
 
     def done_keys(self, count_errors: bool = True) -> set[tuple]:
-        """Keys of the rows written; without ``count_errors``, of those that did not fail."""
+        """Keys of the rows written; without ``count_errors``, of those that did not fail.
+        A file with other columns than this lanesim writes is refused (see
+        :meth:`check_columns`): both resuming commands ask this first."""
+        self.check_columns()
         return {row_key(r) for r in self.rows() if count_errors or r["reason"] != "error"}
+
+    def check_columns(self) -> None:
+        """Refuse to add to a file whose header is not :data:`COLUMNS` (written by a
+        lanesim with other KPI or reward columns): appended rows would land under the
+        wrong names."""
+        if not self.path.exists() or self.path.stat().st_size == 0:
+            return
+        with self.path.open(newline="") as f:
+            header = next(csv.reader(f), [])
+        if header != COLUMNS:
+            missing = [c for c in COLUMNS if c not in header]
+            extra = [c for c in header if c not in _COLUMN_SET]
+            what = "; ".join(part for part in (
+                f"lacks {', '.join(missing)}" if missing else "",
+                f"has {', '.join(extra)}" if extra else "",
+                "" if missing or extra else "orders them differently") if part)
+            raise LanesimError(str(self.path), f"written with other columns ({what})",
+                               "write to a fresh --out folder")
 
     def repair(self) -> int:
         """Cut a half-written last line (a kill mid-write); return the bytes dropped."""
@@ -188,6 +210,7 @@ class EpisodeLog:
             if unknown:
                 raise ValueError(f"episodes.csv has no column for {', '.join(unknown)} "
                                  "(add it to lanesim.runner.COLUMNS)")
+        self.check_columns()
         new = not self.path.exists() or self.path.stat().st_size == 0
         with self.path.open("a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=COLUMNS)

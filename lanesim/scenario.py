@@ -198,6 +198,11 @@ class RewardConfig:
     lane_centre_weight: float = option(0.1, doc="× exp(-1.2·d) (AirSim), 0 below 2 m/s")
     refused_action_cost: float = option(0.0, doc="added when a request is refused or "
                                         "impossible", max=0.0)
+    headway_weight: float = option(0.0, doc="× max(0, 1 − headway ÷ headway_s) each "
+                                   "decision; headway = leader gap ÷ ego speed (0: off)",
+                                   max=0.0)
+    headway_s: float = option(1.5, doc="headway below which the headway term costs",
+                              min=0.1, max=10.0)
 
 
 @dataclass(frozen=True)

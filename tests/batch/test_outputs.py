@@ -143,10 +143,11 @@ def test_folder_of_unknown_rows_is_refused(tmp_path, run_cli, small_batch):
 
 @pytest.mark.parametrize("tail", [b"highway3/dense,sumo,9,0,28.4", b"scen"])
 def test_half_written_last_line_is_repaired(tmp_path, tail):
-    from lanesim.runner import EpisodeLog
+    from lanesim.runner import COLUMNS, EpisodeLog
 
     path = tmp_path / "episodes.csv"
-    path.write_bytes(b"scenario,agent,seed,episode\nhighway3/dense,sumo,1,0\n" + tail)
+    padding = "," * (len(COLUMNS) - 4)
+    path.write_bytes(f"{','.join(COLUMNS)}\nhighway3/dense,sumo,1,0{padding}\n".encode() + tail)
     log = EpisodeLog(path)
     assert log.repair() == len(tail)
     assert log.done_keys() == {("highway3/dense", "sumo", 1, 0)}

@@ -46,3 +46,23 @@ def test_the_same_scenario_file_gets_the_same_label_in_run_and_batch(run_cli, tm
                        out).status == 0
         assert set(pd.read_csv(out / "episodes.csv")["scenario"]) == {"short"}
     assert [s.label for s in resolve(spec).scenarios] == ["short"]
+
+
+def test_a_folder_written_with_other_columns_is_refused_untouched(run_cli, tmp_path):
+    """Rows appended under an older header would land in the wrong columns."""
+    from lanesim.runner import COLUMNS
+
+    scenario = short_highway3_scenario(tmp_path, 800, 20, 8)
+    out = tmp_path / "out"
+    out.mkdir()
+    old = [c for c in COLUMNS if c != "reward_headway"]  # as lanesim wrote it before
+    (out / "episodes.csv").write_text(",".join(old) + "\n")
+    before = (out / "episodes.csv").read_bytes()
+    result = run_cli("--quiet", "run", scenario, "--agent", "keep_lane", "--episodes", "1",
+                     "--out", out)
+    assert result.status == 2
+    assert result.err.strip().count("\n") == 0
+    assert result.err.startswith("lanesim: error: ")
+    assert "written with other columns (lacks reward_headway)" in result.err
+    assert "fresh --out" in result.err
+    assert (out / "episodes.csv").read_bytes() == before

@@ -128,8 +128,7 @@ def test_reward_terms_are_reported_and_sum_to_the_reward():
     with HighwayEnv("highway3/light", overrides=short()) as env:
         env.reset(seed=0)
         _, reward, _, _, info = env.step(Action.FASTER)
-        assert set(info["reward_terms"]) == {"speed", "collision", "lane_change",
-                                             "lane_centre", "refused"}
+        assert set(info["reward_terms"]) == set(TERMS)
         assert reward == pytest.approx(sum(info["reward_terms"].values()))
         assert info["reward_terms"]["speed"] > 0 and info["reward_terms"]["lane_centre"] > 0
 
