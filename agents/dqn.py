@@ -82,6 +82,9 @@ class DQNConfig:
     """transitions per gradient update"""
     gamma: float = 0.99
     """discount factor"""
+    n_step: int = 1
+    """rewards summed per replayed transition before bootstrapping (n-step returns);
+    a crash ends the sum, a time limit bootstraps from where it stopped"""
     learning_rate: float = 2.5e-4
     """Adam learning rate"""
     adam_eps: float = 1.5e-4
@@ -124,6 +127,7 @@ class DQNConfig:
             (self.batch_size >= 1, "batch_size", "at least 1"),
             (self.buffer_size >= self.batch_size, "buffer_size", "at least batch_size"),
             (0 < self.gamma <= 1, "gamma", "in (0, 1]"),
+            (1 <= self.n_step <= 20, "n_step", "from 1 to 20"),
             (0 <= self.epsilon_end <= self.epsilon_start <= 1, "epsilon", "0 ≤ end ≤ start ≤ 1"),
             (0 < self.epsilon_fraction <= 1, "epsilon_fraction", "in (0, 1]"),
             (self.train_frequency >= 1, "train_frequency", "at least 1"),
@@ -275,7 +279,9 @@ def double_dqn_targets(online: nn.Module, target: nn.Module, batch: dict[str, An
                        gamma: float, device: torch.device) -> torch.Tensor:
     """y = r + γ·(1 − terminated)·Q_target(s', argmax_a Q_online(s', a)).
 
-    Truncated transitions (time limit) are not terminal: they bootstrap.
+    Truncated transitions (time limit) are not terminal: they bootstrap. An n-step
+    batch (:meth:`ReplayMemory.sample`) carries its rewards' sum in ``reward`` and
+    ``γ^k`` in ``discount``, which then stands in for γ.
     """
     with torch.no_grad():
         next_obs = to_tensors(batch["next_obs"], device)
@@ -283,6 +289,8 @@ def double_dqn_targets(online: nn.Module, target: nn.Module, batch: dict[str, An
         next_q = target(next_obs).gather(1, best).squeeze(1)
         reward = torch.as_tensor(batch["reward"], device=device)
         done = torch.as_tensor(batch["terminated"], device=device, dtype=torch.float32)
+        if "discount" in batch:
+            gamma = torch.as_tensor(batch["discount"], device=device)
         return reward + gamma * (1.0 - done) * next_q
 
 

@@ -128,7 +128,17 @@ class ReplayMemory:
             obs["kinematics"] = self.kinematics[stream, index]
         return obs
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:
+    def sample(self, batch_size: int, rng: np.random.Generator, *, gamma: float,
+               n_step: int = 1) -> dict[str, Any]:
+        """A batch of transitions; with ``n_step`` > 1, n-step ones.
+
+        An n-step transition from ``o_i`` sums ``γ^k·r_{i+k}`` over the next ``n_step``
+        rewards of its stream and ends at ``o_{i+n}``, or earlier where the episode
+        ended: at a crash (``terminated``: nothing to bootstrap) or where the stream
+        has no further transition yet (a time limit, or the newest slot), which
+        bootstraps from the observation reached. ``discount`` is ``γ^k`` for the ``k``
+        rewards summed, what the learner multiplies the next value by.
+        """
         streams = np.empty(0, np.int64)
         index = np.empty(0, np.int64)
         while len(index) < batch_size:
@@ -137,7 +147,21 @@ class ReplayMemory:
             ok = self._valid(s, i)
             streams, index = np.concatenate([streams, s[ok]]), np.concatenate([index, i[ok]])
         streams, index = streams[:batch_size], index[:batch_size]
-        nxt = (index + 1) % self.size
-        return {"obs": self._obs(streams, index), "next_obs": self._obs(streams, nxt),
-                "action": self.action[streams, index], "reward": self.reward[streams, index],
-                "terminated": self.terminated[streams, index]}
+        reward = self.reward[streams, index].copy()
+        terminated = self.terminated[streams, index].copy()
+        discount = np.full(batch_size, gamma, np.float32)
+        end = (index + 1) % self.size
+        going = ~terminated
+        for _ in range(n_step - 1):
+            going &= self._valid(streams, end)
+            if not going.any():
+                break
+            reward = np.where(going, reward + discount * self.reward[streams, end], reward)
+            stop = going & self.terminated[streams, end]
+            terminated |= stop
+            discount = np.where(going, discount * gamma, discount).astype(np.float32)
+            end = np.where(going, (end + 1) % self.size, end)
+            going &= ~stop
+        return {"obs": self._obs(streams, index), "next_obs": self._obs(streams, end),
+                "action": self.action[streams, index], "reward": reward.astype(np.float32),
+                "terminated": terminated, "discount": discount}

@@ -89,7 +89,8 @@ class Run:
         updates = self.step // cfg.train_frequency - max(before, self.observe_until) \
             // cfg.train_frequency
         for _ in range(updates if memory.count >= cfg.batch_size else 0):
-            loss = self.learner.update(memory.sample(cfg.batch_size, self.rng))
+            loss = self.learner.update(memory.sample(cfg.batch_size, self.rng, gamma=cfg.gamma,
+                                                      n_step=cfg.n_step))
         if self.step // cfg.target_update_steps > before // cfg.target_update_steps:
             self.learner.sync_target()
         return loss

@@ -115,10 +115,10 @@ def median_ms(update, memory: ReplayMemory, updates: int, repeats: int,
     medians = []
     for _ in range(repeats):
         for _ in range(3):  # warm-up: first calls pick kernels and allocate
-            update(memory.sample(32, rng))
+            update(memory.sample(32, rng, gamma=0.99))
         times = []
         for _ in range(updates):
-            batch = memory.sample(32, rng)
+            batch = memory.sample(32, rng, gamma=0.99)
             t0 = time.perf_counter()
             update(batch)
             times.append(time.perf_counter() - t0)
@@ -143,7 +143,7 @@ def main() -> None:
         torch.set_num_threads(1)
         t0 = time.perf_counter()
         for _ in range(args.updates):
-            memory.sample(32, rng)
+            memory.sample(32, rng, gamma=0.99)
         sample_ms = (time.perf_counter() - t0) / args.updates * 1e3
         base = None
         for name, change in LEVERS:

@@ -39,6 +39,56 @@ def test_double_dqn_target_terminal_vs_truncated():
     assert y == pytest.approx([19.0, 29.0, 3.0])
 
 
+def test_double_dqn_target_uses_the_n_step_discount():
+    online = TableQ([[0, 0], [1.0, 5.0]])
+    target = TableQ([[0, 0], [10.0, 20.0]])
+    batch = {"next_obs": {"ego": np.array([[1, 0], [1, 0]], np.float32)},
+             "reward": np.array([1.0, 2.0], np.float32),
+             "terminated": np.array([False, False]),
+             "discount": np.array([0.25, 0.5], np.float32)}
+    y = double_dqn_targets(online, target, batch, 0.5, torch.device("cpu")).numpy()
+    # γ^k per row instead of γ: 1 + 0.25·20 and 2 + 0.5·20.
+    assert y == pytest.approx([6.0, 12.0])
+
+
+def test_n_step_replay_sums_rewards_and_stops_at_episode_ends():
+    """Three episodes in one stream, γ = 0.5, n = 3 (ego[0] names each observation):
+    A: 1 →2→ 2 →3→ 3 →4→ 4 (a crash);  B: 11 →1→ 12 →1→ 13 (a time limit: the next
+    episode starts after it);  C: 21 →7→ 22 →8→ 23 →9→ 24 →10→ 25 (still running)."""
+    mem = ReplayMemory(100, SIG, streams=1)
+    episodes = [(1, [(2, 2.0), (3, 3.0), (4, 4.0)], True),
+                (11, [(12, 1.0), (13, 1.0)], False),
+                (21, [(22, 7.0), (23, 8.0), (24, 9.0), (25, 10.0)], False)]
+    for first, steps, crash in episodes:
+        mem.add_observation(0, frame(first), first=True)
+        for k, (t, r) in enumerate(steps):
+            mem.add_transition(0, action=0, reward=r, terminated=crash and k == len(steps) - 1,
+                               next_obs=frame(t))
+    batch = mem.sample(400, np.random.default_rng(1), gamma=0.5, n_step=3)
+    got = {}
+    for o, n, r, d, t in zip(batch["obs"]["ego"][:, 0], batch["next_obs"]["ego"][:, 0],
+                             batch["reward"], batch["discount"], batch["terminated"],
+                             strict=True):
+        got[int(o)] = (int(n), float(r), float(d), bool(t))
+    assert got == {
+        1: (4, 2 + 0.5 * 3 + 0.25 * 4, 0.125, True),  # three rewards up to the crash
+        2: (4, 3 + 0.5 * 4, 0.25, True),              # the crash comes first
+        3: (4, 4.0, 0.5, True),
+        11: (13, 1 + 0.5 * 1, 0.25, False),           # the time limit: bootstrap from 13
+        12: (13, 1.0, 0.5, False),
+        21: (24, 7 + 0.5 * 8 + 0.25 * 9, 0.125, False),
+        22: (25, 8 + 0.5 * 9 + 0.25 * 10, 0.125, False),
+        23: (25, 9 + 0.5 * 10, 0.25, False),          # 25 is the newest: no reward after it
+        24: (25, 10.0, 0.5, False),
+    }
+    one = mem.sample(400, np.random.default_rng(1), gamma=0.5)  # n = 1: plain transitions
+    assert set(one["discount"].tolist()) == {0.5}
+    assert {(int(o), int(n)) for o, n in zip(one["obs"]["ego"][:, 0],
+                                             one["next_obs"]["ego"][:, 0], strict=True)} \
+        == {(1, 2), (2, 3), (3, 4), (11, 12), (12, 13), (21, 22), (22, 23), (23, 24),
+            (24, 25)}
+
+
 def frame(t: int) -> dict[str, np.ndarray]:
     """An observation whose newest frames carry the time index t."""
     return {"image": np.full((3, 2, 2), t, np.uint8),
@@ -66,7 +116,7 @@ def test_replay_stacks_frames_and_stops_at_episode_starts():
     # The final observation (o=4, slot 3) has no transition; o=4 → o=11 is never sampled.
     valid = mem._valid(np.zeros(6, np.int64), np.arange(6))
     assert valid.tolist() == [True, True, True, False, True, False]
-    batch = mem.sample(64, np.random.default_rng(0))
+    batch = mem.sample(64, np.random.default_rng(0), gamma=0.99)
     pairs = {(int(o[0]), int(n[0])) for o, n in zip(batch["obs"]["ego"],
                                                    batch["next_obs"]["ego"], strict=True)}
     assert pairs <= {(1, 2), (2, 3), (3, 4), (11, 12)}
