@@ -154,8 +154,9 @@ class HighwayEnv(gym.Env):
             metres_per_pixel=obs.metres_per_pixel))
         # The observation image is drawn at its own size; the full frame only when a
         # video, render() or lane detection asks for it.
-        self._image_renderer = (observation_renderer(self.network, self.renderer.options,
-                                                     obs.image_size_px) if obs.image else None)
+        self._image_renderer = (observation_renderer(
+            self.network, self.renderer.options, obs.image_size_px, obs.image_across_m,
+            obs.image_along_m, obs.image_ahead_fraction) if obs.image else None)
         self.lane_monitor = (LaneMonitor(self.network, self.renderer) if obs.lane_detection
                              else None)
         self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,

@@ -9,8 +9,11 @@ way highway-env composes its ``ObservationType``s.
 =========  =========================  ==========================================
 key        dtype, shape               content
 =========  =========================  ==========================================
-image      uint8 (stack, H, W)        grayscale bird's-eye frames, ego centred,
-                                      heading up, newest last
+image      uint8 (stack, H, W)        grayscale bird's-eye frames, heading up,
+                                      newest last; H = W = image_size_px over
+                                      image_across_m × image_along_m (default:
+                                      the full frame's ground), the ego
+                                      image_ahead_fraction of the way down
 sensor     float32 (stack, 360)       ray i: i° clockwise from the heading;
                                       distance to first obstacle ÷ range, 1 free
 ego        float32 (6,) or (9,)       speed ÷ max, target speed ÷ max, lane index

@@ -17,7 +17,11 @@ Pure numpy/OpenCV: no SUMO, no display.
 Pixel convention (OpenCV's): column ``u`` grows right, row ``v`` grows down,
 integer coordinates are pixel centres (``frame[v, u]``), and the ego's centre
 is at ``(W/2, H/2)``. A point ``f`` metres ahead of the ego's centre and ``s``
-metres to its right is at ``u = W/2 + s/mpp``, ``v = H/2 - f/mpp``.
+metres to its right is at ``u = W/2 + s/mpp``, ``v = H/2 - f/mpp``. A
+:class:`FrameView` changes that for the observation image: its own ground
+extent per axis (pixels need not be square) and the ego ``ahead_fraction`` of
+the way down (that share of the view lies ahead), so ``u = W/2 + s/mpp_across``,
+``v = H·ahead_fraction - f/mpp_along``.
 """
 
 from __future__ import annotations
@@ -116,18 +120,50 @@ class RenderOptions:
                                    "give three integers 0-255 (R, G, B)")
 
 
+@dataclass(frozen=True)
+class FrameView:
+    """The ground a frame shows, when it is not the square ``size_px × metres_per_pixel``
+    around the ego: the observation image's own extent and the ego's place in it."""
+
+    across_m: float
+    """Ground across the view direction (the frame's width)."""
+    along_m: float
+    """Ground along the view direction (the frame's height)."""
+    ahead_fraction: float = 0.5
+    """Share of ``along_m`` in front of the ego's centre (0.5: centred)."""
+
+
 class BirdsEyeRenderer:
-    """Renders ego-centred, heading-up RGB frames of one network (see the module doc)."""
+    """Renders ego-centred, heading-up RGB frames of one network (see the module doc).
+
+    With a ``view``, the frame shows that ground instead (see :class:`FrameView`); the
+    road is still rasterised at ``options.metres_per_pixel``, which should then be the
+    finer of the view's two scales.
+    """
 
     def __init__(self, network: RoadNetwork, options: RenderOptions | None = None,
-                 tile_source: BirdsEyeRenderer | None = None) -> None:
+                 tile_source: BirdsEyeRenderer | None = None,
+                 view: FrameView | None = None) -> None:
         self.network = network
         self.options = options or RenderOptions()
         opt = self.options
         self.size_px = int(opt.size_px)
         self.metres_per_pixel = float(opt.metres_per_pixel)
+        self.view = view
+        # Frame scale per axis (u across, v along) and the ego's pixel: the square,
+        # centred frame of the options unless a view says otherwise.
+        if view is None:
+            self._mpp_u = self._mpp_v = self.metres_per_pixel
+            self._ego_u = self._ego_v = self.size_px / 2
+        else:
+            self._mpp_u = view.across_m / self.size_px
+            self._mpp_v = view.along_m / self.size_px
+            self._ego_u, self._ego_v = self.size_px / 2, self.size_px * view.ahead_fraction
+        # The road layer must hold the view's diagonal in tile pixels at any rotation.
+        diagonal_px = (self.size_px * math.sqrt(2) if view is None else
+                       math.hypot(view.across_m, view.along_m) / self.metres_per_pixel)
         # Road tiles drawn by a renderer of a finer, whole-number scale, averaged down.
-        self.tiles = RoadTiles(network, opt, self.size_px,
+        self.tiles = RoadTiles(network, opt, diagonal_px,
                                tile_source.tiles if tile_source is not None else None)
         self.tile_px = self.tiles.tile_px
         self._type_colour: dict[str, RGB] = {}
@@ -146,13 +182,24 @@ class BirdsEyeRenderer:
 
     # -- transforms ----------------------------------------------------------
 
+    @property
+    def ego_pixel(self) -> tuple[float, float]:
+        """The ego centre's (u, v) in the frame: ``(W/2, H/2)`` unless a view moves it."""
+        return self._ego_u, self._ego_v
+
+    @property
+    def metres_per_pixel_uv(self) -> tuple[float, float]:
+        """Ground per frame pixel across (u) and along (v) the view direction."""
+        return self._mpp_u, self._mpp_v
+
     def world_to_pixel(self, points_xy_m: np.ndarray, ego: EgoState,
                        view_heading_deg: float | None = None) -> np.ndarray:
         """World points (n, 2) in metres → frame pixel coordinates (n, 2) as (u, v) floats.
 
         The same transform the frame is drawn with: ``u`` right, ``v`` down,
-        integer values at pixel centres, the ego's centre at ``(W/2, H/2)``,
-        its heading up (or ``view_heading_deg`` up, as :meth:`render` takes it).
+        integer values at pixel centres, the ego's centre at :attr:`ego_pixel`
+        (``(W/2, H/2)``), its heading up (or ``view_heading_deg`` up, as
+        :meth:`render` takes it).
         """
         cx, cy = ego.centre_m
         return self._to_pixel(np.asarray(points_xy_m, dtype=float), cx, cy,
@@ -165,9 +212,8 @@ class BirdsEyeRenderer:
         cx, cy = ego.centre_m
         heading = math.radians(_view_deg(ego, view_heading_deg))
         sin, cos = math.sin(heading), math.cos(heading)
-        half = self.size_px / 2
-        right_m = (points_px[:, 0] - half) * self.metres_per_pixel
-        ahead_m = (half - points_px[:, 1]) * self.metres_per_pixel
+        right_m = (points_px[:, 0] - self._ego_u) * self._mpp_u
+        ahead_m = (self._ego_v - points_px[:, 1]) * self._mpp_v
         # World = centre + right·(cos, -sin) + ahead·(sin, cos)  (SUMO: 0° north, clockwise).
         return np.stack([cx + right_m * cos + ahead_m * sin,
                          cy - right_m * sin + ahead_m * cos], axis=1)
@@ -177,9 +223,8 @@ class BirdsEyeRenderer:
         xy = xy.reshape(-1, 2)
         sin, cos = math.sin(heading), math.cos(heading)
         dx, dy = xy[:, 0] - cx, xy[:, 1] - cy
-        half, ppm = self.size_px / 2, 1.0 / self.metres_per_pixel
-        u = half + (dx * cos - dy * sin) * ppm
-        v = half - (dx * sin + dy * cos) * ppm
+        u = self._ego_u + (dx * cos - dy * sin) * (1.0 / self._mpp_u)
+        v = self._ego_v - (dx * sin + dy * cos) * (1.0 / self._mpp_v)
         return np.stack([u, v], axis=1).reshape(shape)
 
     # -- the frame -----------------------------------------------------------
@@ -197,19 +242,23 @@ class BirdsEyeRenderer:
         cx, cy = ego.centre_m
         heading = math.radians(_view_deg(ego, view_heading_deg))
         sin, cos = math.sin(heading), math.cos(heading)
-        # Frame pixel (u, v) → global raster pixel (world x / mpp, -world y / mpp).
-        ppm, half = 1.0 / self.metres_per_pixel, size / 2
-        gx0 = cx * ppm - half * cos + half * sin
-        gy0 = -cy * ppm - half * sin - half * cos
+        # Frame pixel (u, v) → global raster pixel (world x / mpp, -world y / mpp):
+        # rotated, and scaled per axis where a view's scales differ from the road's.
+        ppm = 1.0 / self.metres_per_pixel
+        scale_u, scale_v = self._mpp_u / self.metres_per_pixel, self._mpp_v / self.metres_per_pixel
+        cos_u, sin_u, cos_v, sin_v = cos * scale_u, sin * scale_u, cos * scale_v, sin * scale_v
+        eu, ev = self._ego_u, self._ego_v
+        gx0 = cx * ppm - eu * cos_u + ev * sin_v
+        gy0 = -cy * ppm - eu * sin_u - ev * cos_v
         # The view's corners (one pixel of margin) in global raster pixels: plain
         # floats, since numpy's per-call cost is most of a small frame's budget.
         corners = ((-1.0, -1.0), (size, -1.0), (-1.0, size), (size, size))
-        gx_min = min(gx0 + u * cos - v * sin for u, v in corners)
-        gy_min = min(gy0 + u * sin + v * cos for u, v in corners)
+        gx_min = min(gx0 + u * cos_u - v * sin_v for u, v in corners)
+        gy_min = min(gy0 + u * sin_u + v * cos_v for u, v in corners)
         key = (math.floor(gx_min / self.tile_px), math.floor(gy_min / self.tile_px))
         mosaic = self.tiles.mosaic_at(key)
         ox, oy = key[0] * self.tile_px, key[1] * self.tile_px
-        to_mosaic = np.array([[cos, -sin, gx0 - ox], [sin, cos, gy0 - oy]])
+        to_mosaic = np.array([[cos_u, -sin_v, gx0 - ox], [sin_u, cos_v, gy0 - oy]])
         frame = cv2.warpAffine(mosaic, to_mosaic, (size, size),
                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                borderMode=cv2.BORDER_CONSTANT,
@@ -227,7 +276,10 @@ class BirdsEyeRenderer:
     def _draw_occluders(self, frame: np.ndarray, cx: float, cy: float, heading: float) -> None:
         if self._occluder_lines is None:
             self._occluder_lines = line_samples([b.points for b in self.network.boundaries])
-        reach = self.size_px * self.metres_per_pixel / 2
+        view = self.view
+        reach = (self.size_px * self.metres_per_pixel / 2 if view is None else
+                 max(view.across_m / 2, view.along_m * max(view.ahead_fraction,
+                                                           1 - view.ahead_fraction)))
         truck_rgb = self._colour_of("truck")
         for quad, truck in occluder_quads(self._occluder_lines, (cx, cy), reach,
                                           self.options.augment.occluders, self._rng):
@@ -237,16 +289,17 @@ class BirdsEyeRenderer:
 
     def _draw_vehicles(self, frame: np.ndarray, nb: Neighbours, cx: float, cy: float,
                        heading: float) -> None:
-        ppm = 1.0 / self.metres_per_pixel
+        ppm_u, ppm_v = 1.0 / self._mpp_u, 1.0 / self._mpp_v
         # Everything in frame pixels: the vehicle's heading relative to the ego's
-        # gives its axes there (ahead = (sin, -cos), right = (cos, sin), v down).
+        # gives its axes there (ahead = (sin, -cos), right = (cos, sin), v down),
+        # each component at its axis' scale.
         rel = np.radians(nb.angle_deg) - heading
         sin_rel, cos_rel = np.sin(rel), np.cos(rel)
-        half_len_px = nb.length_m * (ppm / 2)
-        half_wid_px = nb.width_m * (ppm / 2)
         front_px = self._to_pixel(nb.front_xy_m, cx, cy, heading)
-        ahead_u, ahead_v = sin_rel * half_len_px, -cos_rel * half_len_px
-        right_u, right_v = cos_rel * half_wid_px, sin_rel * half_wid_px
+        ahead_u = sin_rel * (nb.length_m * (ppm_u / 2))
+        ahead_v = -cos_rel * (nb.length_m * (ppm_v / 2))
+        right_u = cos_rel * (nb.width_m * (ppm_u / 2))
+        right_v = sin_rel * (nb.width_m * (ppm_v / 2))
         # Corners in drawing order: front-left, front-right, back-right, back-left
         # (the front point is the centre + ahead).
         fu, fv = front_px[:, 0], front_px[:, 1]
@@ -264,23 +317,23 @@ class BirdsEyeRenderer:
     def _draw_ego(self, frame: np.ndarray, ego: EgoState, view_heading: float) -> None:
         yaw = math.radians(ego.angle_deg) - view_heading
         if abs(math.sin(yaw)) > 1e-6 or math.cos(yaw) < 0:  # road_up: the ego's own yaw shows
-            half, ppm = self.size_px / 2, 1.0 / self.metres_per_pixel
+            ppm = np.array([1.0 / self._mpp_u, 1.0 / self._mpp_v])
             ahead = np.array([math.sin(yaw), -math.cos(yaw)]) * ego.length_m * ppm / 2
             right = np.array([math.cos(yaw), math.sin(yaw)]) * ego.width_m * ppm / 2
-            centre = np.array([half, half])
+            centre = np.array([self._ego_u, self._ego_v])
             corners = np.array([centre + ahead - right, centre + ahead + right,
                                 centre - ahead + right, centre - ahead - right])
             cv2.fillConvexPoly(frame, np.rint(corners * _ONE).astype(np.int32),
                                self.options.ego_rgb, cv2.LINE_AA, _SHIFT)
             return
-        # Heading up and centred by definition: an upright rectangle around (W/2, H/2).
+        # Heading up and placed by definition: an upright rectangle around the ego pixel.
         quad = self._ego_quads.get((ego.length_m, ego.width_m))
         if quad is None:
-            half = self.size_px / 2
-            hl = ego.length_m / 2 / self.metres_per_pixel
-            hw = ego.width_m / 2 / self.metres_per_pixel
-            corners = np.array([[half - hw, half - hl], [half + hw, half - hl],
-                                [half + hw, half + hl], [half - hw, half + hl]])
+            eu, ev = self._ego_u, self._ego_v
+            hl = ego.length_m / 2 / self._mpp_v
+            hw = ego.width_m / 2 / self._mpp_u
+            corners = np.array([[eu - hw, ev - hl], [eu + hw, ev - hl],
+                                [eu + hw, ev + hl], [eu - hw, ev + hl]])
             quad = self._ego_quads[ego.length_m, ego.width_m] = np.rint(
                 corners * _ONE).astype(np.int32)
         cv2.fillConvexPoly(frame, quad, self.options.ego_rgb, cv2.LINE_AA, _SHIFT)
@@ -294,23 +347,34 @@ class BirdsEyeRenderer:
             self._type_colour[type_id] = colour
         return colour
 
-def observation_renderer(network: RoadNetwork, full: RenderOptions,
-                         size_px: int) -> BirdsEyeRenderer:
-    """A renderer of the observation image itself: the full frame's view at ``size_px``.
+def observation_renderer(network: RoadNetwork, full: RenderOptions, size_px: int,
+                         across_m: float = 0.0, along_m: float = 0.0,
+                         ahead_fraction: float = 0.5) -> BirdsEyeRenderer:
+    """A renderer of the observation image itself, ``size_px`` square.
 
-    The same ground extent as the ``full`` frame, drawn directly at the small
-    size (markings keep their look: their width scales with the frame), so an
+    By default it shows the ``full`` frame's ground, ego centred; ``across_m`` and
+    ``along_m`` (0: the full frame's) give it its own extent per axis, and
+    ``ahead_fraction`` the share of ``along_m`` in front of the ego. It is drawn
+    directly at the small size (markings keep their width on the ground), so an
     observation costs a small warp instead of a full frame and a downsampling.
     """
-    scale = full.size_px / size_px
+    full_m = full.size_px * full.metres_per_pixel
+    view = None
+    if across_m in (0.0, full_m) and along_m in (0.0, full_m) and ahead_fraction == 0.5:
+        scale = full.size_px / size_px  # the full frame's ground, as it has always been drawn
+    else:
+        view = FrameView(across_m or full_m, along_m or full_m, ahead_fraction)
+        # The road is rasterised at the finer of the two axes' scales.
+        scale = min(view.across_m, view.along_m) / size_px / full.metres_per_pixel
     small = dataclasses.replace(full, size_px=size_px,
                                 metres_per_pixel=full.metres_per_pixel * scale,
                                 marking_width_px=full.marking_width_px / scale)
     if scale != round(scale) or scale < 2:
-        return BirdsEyeRenderer(network, small)
+        return BirdsEyeRenderer(network, small, view=view)
     # The road comes from tiles of the full scale averaged down (made once, cached);
     # the vehicles are drawn at the small scale.
-    return BirdsEyeRenderer(network, small, tile_source=BirdsEyeRenderer(network, full))
+    return BirdsEyeRenderer(network, small, tile_source=BirdsEyeRenderer(network, full),
+                            view=view)
 
 
 def _view_deg(ego: EgoState, view_heading_deg: float | None) -> float:

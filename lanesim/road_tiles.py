@@ -83,7 +83,8 @@ class _PolygonSet:
                               & (b[:, 3] >= y0))
 
 
-#: Road-tile caches by (network, options, supersampled); the least recent go first.
+#: Road-tile caches by (network, options, supersampled, tile size); the least recent
+#: go first.
 _TILE_CACHES: OrderedDict[tuple, OrderedDict] = OrderedDict()
 _MAX_TILE_CACHES = 8
 
@@ -112,11 +113,12 @@ class RoadTiles:
     renderer of the same road drawn the same way in this process (a new env
     starts warm; the network file's mtime is in the key, so a road rebuilt in
     place is drawn anew). A frame is warped out of the 2×2 mosaic of tiles under
-    the view. With a finer ``source``, tiles are drawn at its scale and averaged
+    the view, whose diagonal (``diagonal_px``, in pixels of this scale) sets the
+    tile size. With a finer ``source``, tiles are drawn at its scale and averaged
     down.
     """
 
-    def __init__(self, network: RoadNetwork, options, size_px: int,
+    def __init__(self, network: RoadNetwork, options, diagonal_px: float,
                  source: RoadTiles | None = None) -> None:
         self.network = network
         self.options = options
@@ -124,14 +126,16 @@ class RoadTiles:
         self._source = source
         self._supersample = 1 if source is None else round(
             self.metres_per_pixel / source.metres_per_pixel)
-        # A tile must hold the rotated view's bounding box (its diagonal at 45°) plus
-        # the interpolation margin, so that any view falls within a 2×2 block of tiles.
-        need_px = math.ceil(size_px * math.sqrt(2)) + 4
+        # A tile must hold the rotated view's bounding box (at most its diagonal, in
+        # pixels of this scale) plus the interpolation margin, so that any view falls
+        # within a 2×2 block of tiles.
+        need_px = math.ceil(diagonal_px) + 4
         self.tile_px = 256 * math.ceil(need_px / 256)
         tile_bytes = self.tile_px * self.tile_px * 3
         self._max_tiles = max(4, int(options.tile_cache_mb * 2**20 // tile_bytes))
+        # The tile size is in the key: views of one look can differ in extent.
         self._tiles = _shared_tiles((str(network.path), _mtime_ns(network.path),
-                                     repr(options), source is not None))
+                                     repr(options), source is not None, self.tile_px))
         self._blank = np.empty((self.tile_px, self.tile_px, 3), np.uint8)
         self._blank[:] = options.background_rgb
         self._blank.flags.writeable = False  # shared by every tile with no road on it

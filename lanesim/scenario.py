@@ -30,6 +30,11 @@ KINEMATICS_FEATURES = ("presence", "x", "y", "vx", "vy", "heading", "cos_h", "si
 KINEMATICS_DEFAULT = ("presence", "x", "y", "vx", "vy", "cos_h", "sin_h")
 #: highway-env's occupancy-grid layers (all of them by default, as there).
 GRID_FEATURES = ("presence", "vx", "vy", "on_road")
+#: Range of a set image extent (observation.image_across_m / image_along_m; 0: derived).
+IMAGE_EXTENT_M = (10.0, 1000.0)
+#: The road under the observation image is rasterised at its finer axis' scale: the
+#: image's longer side at that scale may span this many pixels (render_size_px's limit).
+IMAGE_FINE_SIDE_PX = 2048
 
 
 @dataclass(frozen=True)
@@ -151,6 +156,14 @@ class ObservationConfig:
     render_size_px: int = option(320, doc="full-resolution frame side", min=64, max=2048)
     metres_per_pixel: float = option(0.3125, doc="render scale of the full frame",
                                      min=0.01, max=5.0)
+    image_across_m: float = option(0.0, doc="ground the image spans across the ego's heading "
+                                   "(0: the full frame's, render_size_px × metres_per_pixel)",
+                                   min=0.0, max=IMAGE_EXTENT_M[1])
+    image_along_m: float = option(0.0, doc="ground the image spans along the ego's heading "
+                                  "(0: the full frame's); pixels need not be square",
+                                  min=0.0, max=IMAGE_EXTENT_M[1])
+    image_ahead_fraction: float = option(0.5, doc="share of image_along_m in front of the "
+                                         "ego's centre (0.5: centred)", min=0.0, max=1.0)
     sensor_range_m: float = option(100.0, doc="ray length; distances are ÷ this", min=1.0,
                                    max=500.0)
     sensor_road_edges: bool = option(False, doc="rays also stop at the road's outer edges")
@@ -179,9 +192,19 @@ class ObservationConfig:
     ttc_horizon_s: float = option(10.0, doc="time_to_collision horizon", min=0.5, max=60.0)
 
     @property
+    def image_ground_m(self) -> tuple[float, float]:
+        """(across, along) ground of the observation image, a 0 key resolved."""
+        full_m = self.render_size_px * self.metres_per_pixel
+        return self.image_across_m or full_m, self.image_along_m or full_m
+
+    @property
     def reach_m(self) -> float:
         """How far around the ego the enabled parts look (subscription, window keep-out)."""
         reach = self.sensor_range_m
+        if self.image:  # its farthest corner
+            across, along = self.image_ground_m
+            ahead = max(self.image_ahead_fraction, 1 - self.image_ahead_fraction)
+            reach = max(reach, math.hypot(across / 2, along * ahead))
         if self.kinematics or self.time_to_collision:
             reach = max(reach, self.perception_distance_m)
         if self.occupancy_grid:
@@ -358,6 +381,20 @@ def from_table(table: dict, name: str, source: Path | None, base_dir: Path) -> S
 
 
 def _check_observation(obs: ObservationConfig, where: str) -> None:
+    lo, hi = IMAGE_EXTENT_M
+    for key in ("image_across_m", "image_along_m"):
+        value = getattr(obs, key)
+        if 0 < value < lo:
+            raise LanesimError(where, f"observation.{key} = {value!r} is out of range",
+                               f"give 0 (the full frame's extent) or {lo:g} to {hi:g} m")
+    across, along = obs.image_ground_m
+    side_px = max(across, along) / min(across, along) * obs.image_size_px
+    if side_px > IMAGE_FINE_SIDE_PX:
+        raise LanesimError(where, f"observation image of {across:g} m × {along:g} m at "
+                           f"image_size_px = {obs.image_size_px} is too elongated",
+                           "its road is drawn at the finer axis' scale, where the longer "
+                           f"side would be {side_px:.0f} px; keep longer ÷ shorter × "
+                           f"image_size_px ≤ {IMAGE_FINE_SIDE_PX}")
     for key, allowed in (("features", KINEMATICS_FEATURES), ("grid_features", GRID_FEATURES)):
         value = getattr(obs, key)
         bad = [f for f in value if f not in allowed] or ([] if value else ["(none)"])
