@@ -6,8 +6,8 @@ observation space and the folder's manifest against the spec. Then it skips
 finished (scenario, agent, seed, episode) rows, feeds the rest to the backend
 one episode per task, appends each finished row to ``episodes.csv`` at once
 (flushed and fsynced), retries a failed episode once and then records it with
-``reason=error``, and at the end rebuilds ``summary.csv`` and the plots and
-closes the manifest.
+``reason=error``, and at the end rebuilds ``summary.csv`` (and ``paired.csv``
+when the spec names a baseline) and the plots and closes the manifest.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from lanesim.atomic import check_output_folder, make_output_folder
 from lanesim.batch import manifest
 from lanesim.batch.spec import BatchSpec, Task
 from lanesim.errors import LanesimError
-from lanesim.report import EPISODES, PLOTS, SUMMARY, Report, build_report
+from lanesim.report import EPISODES, PAIRED, PLOTS, SUMMARY, Report, build_report
 from lanesim.runner import EpisodeLog, error_row
 
 #: An episode is tried this often before it is recorded as an error.
@@ -135,7 +135,7 @@ def check_folder(spec: BatchSpec, force: bool, purpose: str = "batch") -> dict |
 
 def _clear_demo(folder: Path) -> None:
     """Remove the files an older demo wrote into its folder, nothing else."""
-    for name in (EPISODES, SUMMARY, manifest.MANIFEST, ERRORS_LOG, *PLOTS):
+    for name in (EPISODES, SUMMARY, PAIRED, manifest.MANIFEST, ERRORS_LOG, *PLOTS):
         (folder / name).unlink(missing_ok=True)
 
 
@@ -195,7 +195,7 @@ def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = Non
                                            "wall_s": round(result.wall_s, 3)})
                 record.update({"finished": record["runs"][-1]["finished"], "status": status})
                 manifest.write(out, record)
-        result.report = build_report(out)
+        result.report = build_report(out, baseline=spec.baseline or None)
     return result
 
 

@@ -8,6 +8,7 @@ name the file and the key)::
     seeds = [0, 1, 2]                                  # or { start = 0, count = 10 }
     episodes = 1                                       # per seed
     out = "runs/demo"                                  # relative to the working folder
+    baseline = "sumo"                                  # optional: paired.csv against it
 
     [overrides]                                        # merged into every scenario
     episode = { duration_s = 60 }
@@ -22,7 +23,8 @@ and no label is labelled ``name[section.key=value,...]``. Resolving a spec
 loads every scenario with its overrides and checks every agent, so a mistake
 surfaces before any output is written. The resolved spec's *identity* (labels,
 resolved scenario configs, agents, seeds, episodes) is what a batch folder's
-manifest must match to be resumed.
+manifest must match to be resumed; the ``baseline`` only changes the report,
+so it is not part of it.
 """
 
 from __future__ import annotations
@@ -68,6 +70,8 @@ class SpecFile:
     episode_timeout_s: float = option(
         0.0, doc="an episode running longer is killed with its worker and recorded as an "
         "error (0: max(120 s, 20 × the episode's simulated time))", min=0.0)
+    baseline: str = option("", doc="one of the agents: the report compares every agent "
+                           "with it on the same seeds (paired.csv); empty: no comparison")
 
 
 @dataclass(frozen=True)
@@ -119,6 +123,8 @@ class BatchSpec:
     episode_timeout_s: float | None = None
     #: sha256 of each ``dqn:PATH`` agent's checkpoint: a changed file is another agent.
     agent_files: dict | None = None
+    #: The agent the report pairs the others with; "" for none (not in the identity).
+    baseline: str = ""
 
     def timeout_s(self, scenario: ResolvedScenario) -> float:
         return self.episode_timeout_s or default_timeout_s(scenario.config)
@@ -220,6 +226,10 @@ def parse_table(table: dict, where: str) -> tuple[SpecFile, dict, list[dict]]:
         if len(set(values)) != len(values):
             raise LanesimError(where, f"{key} lists {_first_repeat(values)!r} twice",
                                "list each once")
+    if spec.baseline and spec.baseline not in spec.agents:
+        raise LanesimError(where, f"baseline '{spec.baseline}' is not one of the agents "
+                           f"({', '.join(spec.agents)})",
+                           "name one of them, or add it to 'agents'")
     return spec, overrides, entry_overrides
 
 
@@ -243,7 +253,7 @@ def _first_repeat(values) -> Any:
 def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str] | None = None,
             agents: list[str] | None = None, seeds: list[int] | None = None,
             episodes: int | None = None, out: Path | None = None,
-            episode_timeout_s: float | None = None) -> BatchSpec:
+            episode_timeout_s: float | None = None, baseline: str | None = None) -> BatchSpec:
     """Load a spec (file, or ``table`` for one built in code), apply CLI overrides, check all.
 
     Every scenario is loaded with its overrides and every agent spec parsed here,
@@ -269,6 +279,8 @@ def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str
         table["episodes"] = episodes
     if episode_timeout_s is not None:
         table["episode_timeout_s"] = episode_timeout_s
+    if baseline is not None:
+        table["baseline"] = baseline
     spec, global_overrides, entry_overrides = parse_table(table, where)
     # Scenario paths in a spec file are relative to it; those given on the command line,
     # to the working folder.
@@ -320,7 +332,7 @@ def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str
                      ego_drivers=drivers, agent_overrides=needs, seeds=spec.seeds,
                      episodes=spec.episodes, out=out,
                      episode_timeout_s=spec.episode_timeout_s or None,
-                     agent_files=checkpoint_hashes(spec.agents))
+                     agent_files=checkpoint_hashes(spec.agents), baseline=spec.baseline)
 
 
 def _scenario_ref(name: str, base_dir: Path) -> str:

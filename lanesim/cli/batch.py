@@ -2,9 +2,11 @@
 
 Writes ``OUT/episodes.csv`` (a row per finished episode, flushed as it
 finishes), ``summary.csv``, PNG plots and ``manifest.json``, and prints the
-summary. Rerunning the same spec into the same folder resumes it; a different
-spec is refused unless ``--force``. Episodes that fail twice are recorded with
-``reason=error``, the batch goes on, and the exit status is 1.
+summary; with a baseline agent (the spec's ``baseline`` or ``--baseline``)
+also ``paired.csv`` and the paired comparison with it. Rerunning the same
+spec into the same folder resumes it; a different spec is refused unless
+``--force``. Episodes that fail twice are recorded with ``reason=error``, the
+batch goes on, and the exit status is 1.
 """
 
 from __future__ import annotations
@@ -58,6 +60,9 @@ def add_parser(sub) -> None:
     p.add_argument("--agents", nargs="+", metavar="AGENT", help="override the spec's agents")
     p.add_argument("--seeds", type=seed_list, help="override the spec's seeds: 0,1,2 or 0-9")
     p.add_argument("--episodes", type=positive_int, help="override episodes per seed")
+    p.add_argument("--baseline", metavar="AGENT",
+                   help="override the spec's baseline: the agent the others are compared "
+                   "with on the same seeds (paired.csv)")
     p.add_argument("--episode-timeout", type=finite_float, metavar="S",
                    help="kill an episode running longer than S seconds and record it as an "
                    "error (default: the spec's, else max(120, 20 × simulated seconds))")
@@ -69,11 +74,13 @@ def main(options: argparse.Namespace) -> int:
 
     spec = resolve(options.spec, scenarios=options.scenarios, agents=options.agents,
                    seeds=options.seeds, episodes=options.episodes, out=options.out,
-                   episode_timeout_s=options.episode_timeout)
+                   episode_timeout_s=options.episode_timeout, baseline=options.baseline)
     result = run_batch(spec, backend=options.backend, workers=options.workers,
                        address=options.address, force=options.force,
                        progress=not options.quiet)
     print_summary(result.report.summary)
+    if result.report.paired is not None:
+        print_paired(result.report.paired)
     return finish(result)
 
 
@@ -84,6 +91,18 @@ def print_summary(summary, markdown: bool = False) -> None:
     rows, columns = table_rows(summary)
     print(markdown_table(rows, columns) if markdown else format_table(rows, columns))
     notes = table_notes(summary)
+    print("\n".join(["", *(f"*{n}*" for n in notes)]) if markdown else "\n".join(notes))
+
+
+def print_paired(paired, markdown: bool = False) -> None:
+    """The paired comparison with the baseline, after the summary."""
+    from lanesim.report import markdown_table
+    from lanesim.report.paired import paired_notes, paired_table_rows
+
+    rows, columns = paired_table_rows(paired)
+    print()
+    print(markdown_table(rows, columns) if markdown else format_table(rows, columns))
+    notes = paired_notes(paired)
     print("\n".join(["", *(f"*{n}*" for n in notes)]) if markdown else "\n".join(notes))
 
 

@@ -2,7 +2,10 @@
 
 Writes ``summary.csv`` (per scenario × agent: mean, std and 95 % CI of each
 KPI) and the PNG plots again, then prints the summary — as a Markdown table
-with ``--markdown``, ready for a README or a paper.
+with ``--markdown``, ready for a README or a paper. With ``--baseline AGENT``
+it also writes ``paired.csv`` and prints each agent against that one on the
+same seeds: the mean per-seed ratio and difference with paired 95 % CIs, and
+the collision-episode rate with its Wilson interval.
 """
 
 from __future__ import annotations
@@ -16,12 +19,14 @@ def add_parser(sub) -> None:
     p = sub.add_parser("report", help="rebuild summary.csv and plots of a batch folder",
                        description=__doc__)
     p.add_argument("folder", type=Path, help="a folder written by 'lanesim batch'")
-    p.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    p.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    p.add_argument("--baseline", metavar="AGENT",
+                   help="compare every agent with this one on the same seeds (paired.csv)")
     p.set_defaults(func=main)
 
 
 def main(options: argparse.Namespace) -> int:
-    from lanesim.cli.batch import print_summary
+    from lanesim.cli.batch import print_paired, print_summary
     from lanesim.report import build_report
     from lanesim.runner import EpisodeLog, row_key
 
@@ -32,8 +37,10 @@ def main(options: argparse.Namespace) -> int:
         sys.stderr.write(f"lanesim: warning: {options.folder / 'episodes.csv'} has {repeated} "
                          "row(s) repeating a (scenario, agent, seed, episode) key: those "
                          "episodes count more than once in the summary\n")
-    report = build_report(options.folder)
+    report = build_report(options.folder, baseline=options.baseline)
     print_summary(report.summary, markdown=options.markdown)
+    if report.paired is not None:
+        print_paired(report.paired, markdown=options.markdown)
     names = ", ".join(p.name for p in report.files)
     # The file list goes to stderr so `lanesim report DIR --markdown > table.md` is clean.
     sys.stderr.write(f"report: {report.folder} ({names})\n")

@@ -3,7 +3,8 @@
 :func:`build_report` rebuilds everything in a batch folder from its
 ``episodes.csv`` alone (the manifest, when present, only orders the rows the
 way the spec listed scenarios and agents), so ``lanesim report DIR`` and the end
-of ``lanesim batch`` produce the same files.
+of ``lanesim batch`` produce the same files. Given a baseline agent it also
+writes ``paired.csv`` (:mod:`lanesim.report.paired`).
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ from pathlib import Path
 import pandas as pd
 
 from lanesim.errors import LanesimError
+from lanesim.report.paired import PAIRED, compare_paired, write_paired
 from lanesim.report.plots import plot_distributions, plot_kpi_bars
-from lanesim.report.summary import read_episodes, summarise, write_summary
+from lanesim.report.summary import MIN_EPISODES, read_episodes, summarise, write_summary
 
 EPISODES = "episodes.csv"
 SUMMARY = "summary.csv"
@@ -29,8 +31,6 @@ TABLE_KPIS = [("avg_speed_kmh", "speed km/h", 1), ("overtakes", "overtakes", 1),
               ("lane_changes_per_km", "lane changes/km", 2),
               ("collisions", "collisions/episode", 2), ("min_ttc_s", "min TTC s", 1),
               ("return", "return", 1)]
-#: Fewer episodes than this per row make its intervals too wide to rely on.
-MIN_EPISODES = 5
 
 
 @dataclass
@@ -38,10 +38,13 @@ class Report:
     folder: Path
     summary: pd.DataFrame
     files: list[Path]
+    #: ``paired.csv``'s rows when a baseline was named, else None.
+    paired: pd.DataFrame | None = None
 
 
-def build_report(folder: Path) -> Report:
-    """Rebuild ``summary.csv`` and the plots of a batch folder from ``episodes.csv``."""
+def build_report(folder: Path, baseline: str | None = None) -> Report:
+    """Rebuild ``summary.csv`` and the plots of a batch folder from ``episodes.csv``,
+    and ``paired.csv`` against ``baseline`` when one is named."""
     path = folder / EPISODES
     if not path.is_file():
         raise LanesimError(folder, f"no {EPISODES} here", "give a folder written by "
@@ -54,13 +57,22 @@ def build_report(folder: Path) -> Report:
     if missing:
         raise LanesimError(path, f"missing columns {', '.join(sorted(missing))}",
                            "is this an episodes.csv written by lanesim?")
-    summary = summarise(episodes, _spec_order(folder))
+    agents = sorted(set(episodes["agent"]))
+    if baseline is not None and baseline not in agents:
+        raise LanesimError(path, f"no episodes of the baseline agent '{baseline}'",
+                           f"agents here: {', '.join(agents) or 'none'}")
+    order = _spec_order(folder)
+    summary = summarise(episodes, order)
     files = [write_summary(summary, folder / SUMMARY)]
+    paired = None
+    if baseline is not None:
+        paired = compare_paired(episodes, baseline, order)
+        files.append(write_paired(paired, folder / PAIRED))
     if len(summary):
         files.append(plot_kpi_bars(summary, folder / PLOTS[0]))
         if (episodes["reason"] != "error").any():
             files.append(plot_distributions(episodes, folder / PLOTS[1]))
-    return Report(folder, summary, files)
+    return Report(folder, summary, files, paired)
 
 
 def _spec_order(folder: Path) -> list[tuple[str, str]]:

@@ -26,6 +26,8 @@ SUMMARY_KPIS = [
     "reward_refused", "steps", "sim_time_s", "wall_time_s",
 ]
 REASONS = ["arrived", "collision", "timeout", "teleport"]
+#: Fewer episodes (or pairs) than this per row make its intervals too wide to rely on.
+MIN_EPISODES = 5
 GROUP = ["scenario", "agent"]
 
 
@@ -42,11 +44,8 @@ def read_episodes(path: Path) -> pd.DataFrame:
 def summarise(episodes: pd.DataFrame,
               order: Sequence[tuple[str, str]] | None = None) -> pd.DataFrame:
     """One row per (scenario, agent), in ``order`` first, then any others sorted."""
-    groups = list(dict.fromkeys(zip(episodes["scenario"], episodes["agent"], strict=True)))
-    wanted = [g for g in (order or []) if g in set(groups)]
-    groups = wanted + sorted(g for g in groups if g not in set(wanted))
     rows = []
-    for scenario, agent in groups:
+    for scenario, agent in group_order(episodes, order):
         mine = episodes[(episodes["scenario"] == scenario) & (episodes["agent"] == agent)]
         good = mine[mine["reason"] != "error"]
         row: dict = {"scenario": scenario, "agent": agent, "episodes": len(good),
@@ -63,6 +62,14 @@ def summarise(episodes: pd.DataFrame,
                         f"{kpi}_ci95_low": mean - half, f"{kpi}_ci95_high": mean + half})
         rows.append(row)
     return pd.DataFrame(rows, columns=summary_columns())
+
+
+def group_order(episodes: pd.DataFrame,
+                order: Sequence[tuple[str, str]] | None = None) -> list[tuple[str, str]]:
+    """The (scenario, agent) pairs of ``episodes``: those in ``order``, then the rest sorted."""
+    groups = list(dict.fromkeys(zip(episodes["scenario"], episodes["agent"], strict=True)))
+    wanted = [g for g in (order or []) if g in set(groups)]
+    return wanted + sorted(g for g in groups if g not in set(wanted))
 
 
 def summary_columns() -> list[str]:
