@@ -5,8 +5,10 @@ straight road heading east) at 30 m/s, one call per decision (0.5 s of travel,
 wrapping round near the road's end), with 20 vehicles around it in all lanes
 (a quarter of them trucks, some mid lane change). Prints the median and mean
 µs per call of: rendering the full frame, downsampling it to the observation
-image, a sensor read, and a sensor read with road edges. The mean includes the
-occasional road-tile build as the view moves on. Run:
+image, drawing the observation image directly as the env does (over the full
+frame's 100 m × 100 m, and over 30 m × 120 m with 0.75 of it ahead), a sensor
+read, and a sensor read with road edges. The mean includes the occasional
+road-tile build as the view moves on. Run:
 ``.venv/bin/python tools/bench_render.py [--calls 500]``.
 """
 
@@ -25,7 +27,13 @@ import cv2
 import numpy as np
 
 from lanesim.network import RoadNetwork
-from lanesim.render import BirdsEyeRenderer, RenderOptions, observation_image
+from lanesim.render import (
+    BirdsEyeRenderer,
+    RenderOptions,
+    gray,
+    observation_image,
+    observation_renderer,
+)
 from lanesim.sensor import RaySensor
 from lanesim.sumo import EgoState, Neighbours
 
@@ -97,10 +105,16 @@ def main(options: argparse.Namespace) -> None:
     sensor = RaySensor()
     sensor_edges = RaySensor(road_edges=True, network=network)
     frame = renderer.render(*steps[0])
+    image = observation_renderer(network, renderer.options, 80)
+    narrow = observation_renderer(network, renderer.options, 80, 30.0, 120.0, 0.75)
     rows = [
         (f"render {options.size}x{options.size}, {options.vehicles} vehicles",
          timed(lambda k: renderer.render(*steps[k]), options.calls)),
         ("observation_image 80x80", timed(lambda k: observation_image(frame), options.calls)),
+        ("observation image drawn 80x80, 100 x 100 m",
+         timed(lambda k: gray(image.render(*steps[k])), options.calls)),
+        ("observation image drawn 80x80, 30 x 120 m",
+         timed(lambda k: gray(narrow.render(*steps[k])), options.calls)),
         (f"sensor read, 360 rays, {options.vehicles} vehicles",
          timed(lambda k: sensor.read(*steps[k]), options.calls)),
         ("sensor read + road edges",
