@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from lanesim.config import check_values
+from lanesim.config import check, option
 from lanesim.errors import LanesimError
 
 #: Worn paint is cut into pieces about this long (world metres).
@@ -39,32 +39,22 @@ WEAR_PIECE_M = 1.5
 class Augmentation:
     """What to add to rendered frames; every effect is off at its default."""
 
-    seed: int = 0
-    """Seeds every random choice (wear pattern, per-frame effects)."""
-    worn_markings: float = 0.0
-    """0..1: paint pieces keep between (1 − this) and all of their brightness; a third
-    of this share of pieces is gone."""
-    noise_std: float = 0.0
-    """Standard deviation of per-pixel sensor noise, in 0-255 levels."""
-    brightness: float = 0.0
-    """0..1: each frame is scaled by a gain in [1 − b, 1 + b] and shifted by up to ±40·b."""
-    shadows: int = 0
-    """Each frame gets up to this many shadows."""
-    shadow_darkness: float = 0.45
-    """0..1: shadowed pixels lose this share of their light."""
-    occluders: int = 0
-    """Each frame gets up to this many extra vehicles parked across lane markings."""
+    seed: int = option(0, doc="Seeds every random choice (wear pattern, per-frame effects).")
+    worn_markings: float = option(
+        0.0, min=0.0, max=1.0, doc="0..1: paint pieces keep between (1 − this) and all of "
+        "their brightness; a third of this share of pieces is gone.")
+    noise_std: float = option(0.0, min=0.0, doc="Standard deviation of per-pixel sensor "
+                              "noise, in 0-255 levels.")
+    brightness: float = option(0.0, min=0.0, max=1.0, doc="0..1: each frame is scaled by a "
+                               "gain in [1 − b, 1 + b] and shifted by up to ±40·b.")
+    shadows: int = option(0, min=0, doc="Each frame gets up to this many shadows.")
+    shadow_darkness: float = option(0.45, min=0.0, max=1.0, doc="0..1: shadowed pixels lose "
+                                    "this share of their light.")
+    occluders: int = option(0, min=0, doc="Each frame gets up to this many extra vehicles "
+                            "parked across lane markings.")
 
     def __post_init__(self) -> None:
-        checks = [
-            ("worn_markings", 0.0 <= self.worn_markings <= 1.0, "between 0 and 1"),
-            ("noise_std", self.noise_std >= 0, "zero or more"),
-            ("brightness", 0.0 <= self.brightness <= 1.0, "between 0 and 1"),
-            ("shadows", self.shadows >= 0, "zero or more"),
-            ("shadow_darkness", 0.0 <= self.shadow_darkness <= 1.0, "between 0 and 1"),
-            ("occluders", self.occluders >= 0, "zero or more"),
-        ]
-        check_values("augmentation", self, checks)
+        check(self, "augmentation")
 
     @property
     def per_frame(self) -> bool:

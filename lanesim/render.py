@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -40,8 +40,7 @@ from lanesim.augment import (
     line_samples,
     occluder_quads,
 )
-from lanesim.config import check_values
-from lanesim.errors import LanesimError
+from lanesim.config import check, option
 from lanesim.network import RoadNetwork
 from lanesim.road_tiles import RoadTiles
 from lanesim.sumo import EgoState, Neighbours
@@ -65,59 +64,42 @@ def _heavy_vehicle_prefixes() -> dict[str, RGB]:
 class RenderOptions:
     """How a frame looks, and what augmentation makes it harder (off by default)."""
 
-    size_px: int = 320
-    """Frame side in pixels (frames are square)."""
-    metres_per_pixel: float = 0.3125
-    """Render scale; 0.3125 m/px shows 100 m × 100 m at 320 px."""
-    background_rgb: RGB = (92, 124, 78)
-    """Off-road ground."""
-    road_rgb: RGB = (58, 58, 62)
-    """Asphalt."""
-    marking_rgb: RGB = (238, 238, 238)
-    """Lane markings."""
-    car_rgb: RGB = (70, 140, 250)
-    """Any vehicle whose type id matches no entry of ``type_rgb``."""
-    type_rgb: Mapping[str, RGB] = field(default_factory=_heavy_vehicle_prefixes)
-    """Colour by vehicle type: a type id starting with a key (case-insensitive) gets its colour."""
-    ego_rgb: RGB = (235, 35, 35)
-    """The ego vehicle."""
-    marking_width_px: float = 2.0
-    """Marking width in pixels: true-to-scale markings (~0.15 m) would vanish at 0.3 m/px."""
-    dash_length_m: float = 3.0
-    """Painted part of a dashed marking, in world metres."""
-    dash_gap_m: float = 9.0
-    """Gap between dashes, in world metres."""
-    tile_cache_mb: float = 64.0
-    """Memory the cached road tiles may use (at least the 4 tiles of one view are kept)."""
-    augment: Augmentation = field(default_factory=Augmentation)
-    """Worn markings, noise, brightness, shadows, occluding vehicles (:mod:`lanesim.augment`)."""
-    view: str = "road_up"
-    """How ``render()`` and video frames turn: ``road_up`` (the road's direction up; a lane
-    change moves the ego's box, not the scene) or ``heading_up`` (the ego's heading up, as
-    the observation image and lane detection always use)."""
-    hud: bool = True
-    """Draw the HUD (speed, target, lane, action, step/time, reward, detection) on
-    ``render()`` and video frames; never on observations."""
+    size_px: int = option(320, min=8, doc="Frame side in pixels (frames are square).")
+    metres_per_pixel: float = option(0.3125, min=0.0, min_open=True, doc="Render scale; "
+                                     "0.3125 m/px shows 100 m × 100 m at 320 px.")
+    background_rgb: RGB = option((92, 124, 78), min=0, max=255, doc="Off-road ground.")
+    road_rgb: RGB = option((58, 58, 62), min=0, max=255, doc="Asphalt.")
+    marking_rgb: RGB = option((238, 238, 238), min=0, max=255, doc="Lane markings.")
+    car_rgb: RGB = option((70, 140, 250), min=0, max=255,
+                          doc="Any vehicle whose type id matches no entry of ``type_rgb``.")
+    type_rgb: Mapping[str, RGB] = option(default_factory=_heavy_vehicle_prefixes, min=0, max=255,
+                                         doc="Colour by vehicle type: a type id starting with a "
+                                             "key (case-insensitive) gets its colour.")
+    ego_rgb: RGB = option((235, 35, 35), min=0, max=255, doc="The ego vehicle.")
+    marking_width_px: float = option(2.0, min=0.0, min_open=True,
+                                     doc="Marking width in pixels: true-to-scale markings "
+                                         "(~0.15 m) would vanish at 0.3 m/px.")
+    dash_length_m: float = option(3.0, min=0.0, min_open=True,
+                                  doc="Painted part of a dashed marking, in world metres.")
+    dash_gap_m: float = option(9.0, min=0.0, doc="Gap between dashes, in world metres.")
+    tile_cache_mb: float = option(64.0, min=0.0, min_open=True,
+                                  doc="Memory the cached road tiles may use (at least the 4 tiles "
+                                      "of one view are kept).")
+    augment: Augmentation = option(default_factory=Augmentation,
+                                   doc="Worn markings, noise, brightness, shadows, occluding "
+                                       "vehicles (:mod:`lanesim.augment`).")
+    view: str = option("road_up", choices=VIEWS,
+                       doc="How ``render()`` and video frames turn: ``road_up`` (the road's "
+                           "direction up; a lane change moves the ego's box, not the scene) "
+                           "or ``heading_up`` (the ego's heading up, as the observation image "
+                           "and lane detection always use).")
+    hud: bool = option(True,
+                       doc="Draw the HUD (speed, target, lane, action, step/time, reward, "
+                           "detection) on ``render()`` and video frames; never on "
+                           "observations.")
 
     def __post_init__(self) -> None:
-        checks = [
-            ("size_px", self.size_px >= 8, "at least 8"),
-            ("metres_per_pixel", self.metres_per_pixel > 0, "positive"),
-            ("marking_width_px", self.marking_width_px > 0, "positive"),
-            ("dash_length_m", self.dash_length_m > 0, "positive"),
-            ("dash_gap_m", self.dash_gap_m >= 0, "zero or more"),
-            ("tile_cache_mb", self.tile_cache_mb > 0, "positive"),
-            ("view", self.view in VIEWS, f"one of {', '.join(VIEWS)}"),
-        ]
-        check_values("render options", self, checks)
-        colours = {"background_rgb": self.background_rgb, "road_rgb": self.road_rgb,
-                   "marking_rgb": self.marking_rgb, "car_rgb": self.car_rgb,
-                   "ego_rgb": self.ego_rgb,
-                   **{f"type_rgb[{k!r}]": v for k, v in self.type_rgb.items()}}
-        for name, rgb in colours.items():
-            if len(rgb) != 3 or not all(0 <= int(c) <= 255 for c in rgb):
-                raise LanesimError(f"render options: {name}", f"bad colour {rgb!r}",
-                                   "give three integers 0-255 (R, G, B)")
+        check(self, "render options")
 
 
 @dataclass(frozen=True)

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 
+from lanesim.config import check, option
 from lanesim.errors import LanesimError
 from lanesim.network import RoadNetwork
 from lanesim.sumo import EgoState, Neighbours
@@ -29,21 +31,33 @@ _CORNER_SIGNS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])
 _NEXT_CORNER = np.array([1, 2, 3, 0])
 
 
+@dataclass(frozen=True)
+class SensorConfig:
+    """What :class:`RaySensor` takes, with its rules (the defaults are its defaults)."""
+
+    rays: int = option(360, min=1, doc="rays, evenly spaced clockwise from the ego's heading")
+    range_m: float = option(100.0, min=0.0, min_open=True,
+                            doc="ray length; a reading is the distance ÷ this")
+    road_edges: bool = option(False, doc="rays also stop at the network's solid (outer) lane "
+                              "boundaries")
+
+    def __post_init__(self) -> None:
+        check(self, "sensor")
+
+
 class RaySensor:
     """Distances to the nearest obstacle along ``rays`` evenly spaced rays, ÷ ``range_m``."""
 
-    def __init__(self, rays: int = 360, range_m: float = 100.0, road_edges: bool = False,
+    def __init__(self, rays: int = SensorConfig.rays, range_m: float = SensorConfig.range_m,
+                 road_edges: bool = SensorConfig.road_edges,
                  network: RoadNetwork | None = None) -> None:
-        if rays < 1:
-            raise LanesimError("sensor: rays", f"bad value {rays!r}", "must be at least 1")
-        if not range_m > 0:
-            raise LanesimError("sensor: range_m", f"bad value {range_m!r}", "must be positive")
+        config = SensorConfig(rays=rays, range_m=range_m, road_edges=road_edges)  # checks them
         if road_edges and network is None:
             raise LanesimError("sensor: road_edges", "road edges need the network",
                                "pass network=RoadNetwork(...) to RaySensor")
-        self.rays = int(rays)
-        self.range_m = float(range_m)
-        self.road_edges = bool(road_edges)
+        self.rays = int(config.rays)
+        self.range_m = float(config.range_m)
+        self.road_edges = config.road_edges
         # Ray directions in the ego frame (x = right, y = ahead): i steps clockwise.
         ray_rad = np.radians(np.arange(self.rays) * (360.0 / self.rays))
         # float32 for the rays × segments work: coordinates are ego-relative (≤ a few

@@ -119,7 +119,6 @@ def _new(options: argparse.Namespace) -> int:
         lanes=options.lanes, length_m=options.length_m,
         curve_radii_m=tuple(options.curve_radius_m), speed_mps=options.speed_mps,
         lane_width_m=options.lane_width_m, curve_turn_deg=options.curve_turn_deg)
-    spec.validate(where)
 
     # Build next to the destination and move into place only once it checks out,
     # so a failure leaves no half-written folder behind.

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lanesim.config import option
 from lanesim.errors import LanesimError
 from lanesim.lanes.frontend import (
     FrontEndConfig,
@@ -68,79 +69,81 @@ class BirdsEyeConfig(FrontEndConfig):
     come from :class:`~lanesim.lanes.frontend.FrontEndConfig`.
     """
 
-    metres_per_pixel: float = 0.3125
-    """Scale of the frames (the renderer's): turns pixels into metres."""
-    ego_mask_m: tuple[float, float] = (5.5, 2.4)
-    """(length, width) of the box around the ego's centre left out; (0, 0) keeps it."""
-    marking_filter: bool = True
-    """Keep only edges next to a thin bright ridge (paint), dropping vehicles and shadows."""
-    ridge_offset_px: int = 3
-    """A ridge pixel is brighter than the pixels this far to its left and right."""
-    ridge_min_gray: int = 20
-    """... by at least this many gray levels."""
-    both_paint_edges: bool = False
-    """Keep the edges on both sides of the paint, not just its left side: a little more
-    robust on worn paint, but twice the Hough work (one edge places a line as well)."""
-    hough_min_line_length_px: int = 4
-    """Shortest segment kept (a 3 m dash is ~10 px at 0.3125 m/px)."""
-    hough_max_line_gap_px: int = 3
-    """Largest gap bridged within one segment."""
-    max_angle_deg: float = 35.0
-    """Segments leaning further than this from the frame's vertical are not lane lines."""
-    snap_px: int = 4
-    """An edge point moves up to this far towards its bright side, onto the paint's centre."""
-    seed_rows: tuple[float, ...] = (0.5, 0.25, 0.75, 0.1, 0.9)
-    """Rows (fractions of H) where seeds are looked for, in order; the ego's row first."""
-    seed_band_px: int = 80
-    """Height of the band of rows whose column histogram gives the seeds."""
-    seed_min_points: int = 10
-    """Points a histogram peak needs to become a seed."""
-    min_separation_m: float = 1.5
-    """Two seeds closer than this are one boundary."""
-    window_height_px: int = 20
-    """Sliding-window height."""
-    window_margin_px: float = 4.0
-    """Half-width of a sliding window around its predicted centre."""
-    window_min_points: int = 3
-    """Points a window needs to re-centre; fewer and it coasts on its trend."""
-    max_missed_windows: int = 7
-    """A search stops after this many windows in a row without points (dash gaps, occlusion)."""
-    poly_degree: int = 2
-    """Degree of the fitted ``u(v)``; boundaries shorter than ``straight_below_px`` get 1."""
-    straight_below_px: int = 80
-    """Boundaries spanning fewer rows are fitted with a straight line."""
-    inlier_px: float = 1.5
-    """After the first fit, refit on the points this close to it."""
-    parallel_share: float = 0.9
-    """A line takes the road's shape (shifted) if that keeps this share of its own
-    fit's inliers."""
-    extrapolate_px: int = 40
-    """A fit reaches this many rows past its last point (towards the frame's edge)."""
-    min_length_m: float = 10.0
-    """Shorter boundaries are dropped."""
-    solid_coverage: float = 0.5
-    """A boundary with paint on at least this share of its rows is solid."""
-    dashed_coverage: float = 0.25
-    """The share a dashed line is expected to show (3 m paint, 9 m gap); for confidence."""
-    lane_width_m: tuple[float, float] = (2.3, 5.0)
-    """Plausible lane widths; outside them confidence drops."""
-    duplicate_px: float = 2.0
-    """Two fits closer than this (mean distance over the rows both reach, compared
-    every 8 rows) are one boundary."""
-    sample_step_px: int = 8
-    """Row step of the sampled ``points_px`` / ``points_m`` of each boundary."""
-
-    def __post_init__(self) -> None:
-        self._check([
-            ("metres_per_pixel", self.metres_per_pixel > 0, "positive"),
-            *self._front_end_checks(),
-            ("window_height_px", self.window_height_px >= 2, "at least 2"),
-            ("window_margin_px", self.window_margin_px > 0, "positive"),
-            ("poly_degree", 1 <= self.poly_degree <= 3, "1, 2 or 3"),
-            ("max_angle_deg", 0 < self.max_angle_deg < 90, "between 0 and 90"),
-            ("solid_coverage", 0 < self.solid_coverage <= 1, "in (0, 1]"),
-            ("sample_step_px", self.sample_step_px >= 1, "at least 1"),
-        ])
+    metres_per_pixel: float = option(0.3125, min=0.0, min_open=True,
+                                     doc="Scale of the frames (the renderer's): turns pixels into "
+                                         "metres.")
+    ego_mask_m: tuple[float, float] = option((5.5, 2.4),
+                                             doc="(length, width) of the box around the ego's "
+                                                 "centre left out; (0, 0) keeps it.")
+    marking_filter: bool = option(True,
+                                  doc="Keep only edges next to a thin bright ridge (paint), "
+                                      "dropping vehicles and shadows.")
+    ridge_offset_px: int = option(3,
+                                  doc="A ridge pixel is brighter than the pixels this far to its "
+                                      "left and right.")
+    ridge_min_gray: int = option(20, doc="... by at least this many gray levels.")
+    both_paint_edges: bool = option(False,
+                                    doc="Keep the edges on both sides of the paint, not just its "
+                                        "left side: a little more robust on worn paint, but "
+                                        "twice the Hough work (one edge places a line as "
+                                        "well).")
+    hough_min_line_length_px: int = option(4,
+                                           doc="Shortest segment kept (a 3 m dash is ~10 px at "
+                                               "0.3125 m/px).")
+    hough_max_line_gap_px: int = option(3, doc="Largest gap bridged within one segment.")
+    max_angle_deg: float = option(35.0, min=0.0, min_open=True, max=90.0, max_open=True,
+                                  doc="Segments leaning further than this from the frame's "
+                                      "vertical are not lane lines.")
+    snap_px: int = option(4,
+                          doc="An edge point moves up to this far towards its bright side, onto "
+                              "the paint's centre.")
+    seed_rows: tuple[float, ...] = option((0.5, 0.25, 0.75, 0.1, 0.9),
+                                          doc="Rows (fractions of H) where seeds are looked for, "
+                                              "in order; the ego's row first.")
+    seed_band_px: int = option(80,
+                               doc="Height of the band of rows whose column histogram gives the "
+                                   "seeds.")
+    seed_min_points: int = option(10, doc="Points a histogram peak needs to become a seed.")
+    min_separation_m: float = option(1.5, doc="Two seeds closer than this are one boundary.")
+    window_height_px: int = option(20, min=2, doc="Sliding-window height.")
+    window_margin_px: float = option(4.0, min=0.0, min_open=True,
+                                     doc="Half-width of a sliding window around its predicted "
+                                         "centre.")
+    window_min_points: int = option(3,
+                                    doc="Points a window needs to re-centre; fewer and it coasts "
+                                        "on its trend.")
+    max_missed_windows: int = option(7,
+                                     doc="A search stops after this many windows in a row without "
+                                         "points (dash gaps, occlusion).")
+    poly_degree: int = option(2, min=1, max=3,
+                              doc="Degree of the fitted ``u(v)``; boundaries shorter than "
+                                  "``straight_below_px`` get 1.")
+    straight_below_px: int = option(80,
+                                    doc="Boundaries spanning fewer rows are fitted with a "
+                                        "straight line.")
+    inlier_px: float = option(1.5, doc="After the first fit, refit on the points this close to it.")
+    parallel_share: float = option(0.9,
+                                   doc="A line takes the road's shape (shifted) if that keeps "
+                                       "this share of its own fit's inliers.")
+    extrapolate_px: int = option(40,
+                                 doc="A fit reaches this many rows past its last point (towards "
+                                     "the frame's edge).")
+    min_length_m: float = option(10.0, doc="Shorter boundaries are dropped.")
+    solid_coverage: float = option(0.5, min=0.0, min_open=True, max=1.0,
+                                   doc="A boundary with paint on at least this share of its rows "
+                                       "is solid.")
+    dashed_coverage: float = option(0.25,
+                                    doc="The share a dashed line is expected to show (3 m paint, "
+                                        "9 m gap); for confidence.")
+    lane_width_m: tuple[float, float] = option((2.3, 5.0),
+                                               doc="Plausible lane widths; outside them "
+                                                   "confidence drops.")
+    duplicate_px: float = option(2.0,
+                                 doc="Two fits closer than this (mean distance over the rows both "
+                                     "reach, compared every 8 rows) are one boundary.")
+    sample_step_px: int = option(8, min=1,
+                                 doc="Row step of the sampled ``points_px`` / ``points_m`` of "
+                                     "each boundary.")
 
 
 class BirdsEyeDetector:

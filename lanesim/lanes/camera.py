@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lanesim.config import option, redefault
 from lanesim.errors import LanesimError
 from lanesim.lanes.frontend import (
     FrontEndConfig,
@@ -48,28 +49,25 @@ class CameraConfig(FrontEndConfig):
     """Every parameter of the forward-camera pipeline (blur, Canny and Hough resolution as
     in :class:`~lanesim.lanes.frontend.FrontEndConfig`)."""
 
-    roi: tuple[tuple[float, float], ...] = DEFAULT_ROI
-    """Default region of interest: vertices as fractions (x / W, y / H)."""
-    hough_threshold: int = 20
-    """Hough votes a segment needs."""
-    min_line_length: float = 0.04
-    """Shortest segment kept, as a fraction of the image height."""
-    max_line_gap: float = 0.04
-    """Largest gap bridged within a segment, as a fraction of the image height."""
-    min_abs_slope: float = 0.4
-    """Segments flatter than this (|Δy / Δx|) are not lane lines."""
-    top_margin: float = 0.04
-    """Lines end this far (fraction of H) below the ROI's apex."""
-    line_rgb: tuple[int, int, int] = (255, 0, 0)
-    """Colour of the drawn lines (RGB)."""
-    line_px: int = 0
-    """Width of the drawn lines; 0: 1 % of the image height (at least 2)."""
+    roi: tuple[tuple[float, float], ...] = redefault(
+        FrontEndConfig, "roi", DEFAULT_ROI,
+        doc="Default region of interest: vertices as fractions (x / W, y / H).")
+    hough_threshold: int = redefault(FrontEndConfig, "hough_threshold", 20,
+                                     doc="Hough votes a segment needs.")
+    min_line_length: float = option(0.04, doc="Shortest segment kept, as a fraction of the "
+                                    "image height.")
+    max_line_gap: float = option(0.04, doc="Largest gap bridged within a segment, as a "
+                                 "fraction of the image height.")
+    min_abs_slope: float = option(0.4, min=0.0, doc="Segments flatter than this (|Δy / Δx|) "
+                                  "are not lane lines.")
+    top_margin: float = option(0.04, doc="Lines end this far (fraction of H) below the ROI's "
+                               "apex.")
+    line_rgb: tuple[int, int, int] = option((255, 0, 0), min=0, max=255,
+                                            doc="Colour of the drawn lines (RGB).")
+    line_px: int = option(0, doc="Width of the drawn lines; 0: 1 % of the image height (at "
+                          "least 2).")
 
     _where = "camera lane config"
-
-    def __post_init__(self) -> None:
-        self._check([*self._front_end_checks(),
-                     ("min_abs_slope", self.min_abs_slope >= 0, "zero or more")])
 
 
 @dataclass(frozen=True)

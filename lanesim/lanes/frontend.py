@@ -2,7 +2,7 @@
 
 Grayscale → Gaussian blur → Canny → region of interest → probabilistic Hough,
 as the seed study wrote it. :class:`FrontEndConfig` holds the parameters both
-detectors take (each sets its own defaults) and checks them;
+detectors take (each sets its own defaults), with their rules;
 :func:`blurred_gray`, :func:`roi_polygon_px`, :func:`roi_mask` and
 :func:`hough_segments` are the steps. What each detector does with the segments
 (paint filter and sliding windows; left/right averaging) stays in its module.
@@ -18,46 +18,40 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lanesim.config import check_values
+from lanesim.config import check, option
+
+
+def _odd(value: int) -> bool:
+    return value % 2 == 1
+
+
+def _polygon(vertices: tuple) -> bool:
+    return len(vertices) >= 3
 
 
 @dataclass(frozen=True)
 class FrontEndConfig:
-    """Blur, Canny, region of interest and Hough parameters (a detector's config extends it)."""
+    """Blur, Canny, region of interest and Hough parameters (a detector's config extends it,
+    changing defaults with :func:`~lanesim.config.redefault`)."""
 
-    blur_kernel_px: int = 5
-    """Gaussian blur kernel side (odd)."""
-    canny_low: float = 50.0
-    """Canny hysteresis: lower threshold."""
-    canny_high: float = 150.0
-    """Canny hysteresis: upper threshold."""
-    roi: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
-    """Region of interest: polygon vertices as fractions (u / W, v / H) of the frame."""
-    hough_rho_px: float = 2.0
-    """Hough distance resolution."""
-    hough_theta_rad: float = math.pi / 180
-    """Hough angle resolution."""
-    hough_threshold: int = 6
-    """Hough accumulator votes a segment needs."""
+    blur_kernel_px: int = option(5, min=1, rule=(_odd, "an odd number"),
+                                 doc="Gaussian blur kernel side (odd).")
+    canny_low: float = option(50.0, min=0.0, min_open=True,
+                              doc="Canny hysteresis: lower threshold.")
+    canny_high: float = option(150.0, min="canny_low", doc="Canny hysteresis: upper threshold.")
+    roi: tuple[tuple[float, float], ...] = option(
+        ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)),
+        rule=(_polygon, "a polygon of at least 3 vertices"),
+        doc="Region of interest: polygon vertices as fractions (u / W, v / H) of the frame.")
+    hough_rho_px: float = option(2.0, doc="Hough distance resolution.")
+    hough_theta_rad: float = option(math.pi / 180, doc="Hough angle resolution.")
+    hough_threshold: int = option(6, min=1, doc="Hough accumulator votes a segment needs.")
 
     #: How errors name this config.
     _where = "lane detection config"
 
     def __post_init__(self) -> None:
-        self._check(self._front_end_checks())
-
-    def _front_end_checks(self) -> list[tuple[str, bool, str]]:
-        """(field, ok, what is allowed) of the shared fields, for a subclass's own list."""
-        return [
-            ("blur_kernel_px", self.blur_kernel_px >= 1 and self.blur_kernel_px % 2 == 1,
-             "an odd number ≥ 1"),
-            ("canny_high", self.canny_high >= self.canny_low > 0, "≥ canny_low > 0"),
-            ("roi", len(self.roi) >= 3, "a polygon of at least 3 vertices"),
-            ("hough_threshold", self.hough_threshold >= 1, "at least 1"),
-        ]
-
-    def _check(self, checks: list[tuple[str, bool, str]]) -> None:
-        check_values(self._where, self, checks)
+        check(self, self._where)
 
 
 def blurred_gray(frame: np.ndarray, kernel_px: int) -> np.ndarray:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lanesim.config import check_values
+from lanesim.config import check, option
 from lanesim.lanes.truth import FrameTruth
 from lanesim.lanes.types import LaneDetection
 
@@ -40,21 +40,19 @@ from lanesim.lanes.types import LaneDetection
 class ScoreConfig:
     """How detections are judged."""
 
-    tolerance_m: float = 0.5
-    """A predicted point within this distance (across the line) of the truth is correct."""
-    tusimple_px_at_1280: float = 20.0
-    """TuSimple's pixel tolerance at 1280 px image width; scaled to the frame's width."""
-    match_ratio: float = 0.85
-    """A prediction matching at least this share of a true boundary's points is a match."""
-    min_true_points: int = 5
-    """True boundaries with fewer points in the frame are not scored."""
+    tolerance_m: float = option(0.5, min=0.0, min_open=True, doc="A predicted point within "
+                                "this distance (across the line) of the truth is correct.")
+    tusimple_px_at_1280: float = option(20.0, min=0.0, min_open=True, doc="TuSimple's pixel "
+                                        "tolerance at 1280 px image width; scaled to the "
+                                        "frame's width.")
+    match_ratio: float = option(0.85, min=0.0, min_open=True, max=1.0, doc="A prediction "
+                                "matching at least this share of a true boundary's points is "
+                                "a match.")
+    min_true_points: int = option(5, min=1, doc="True boundaries with fewer points in the "
+                                  "frame are not scored.")
 
     def __post_init__(self) -> None:
-        checks = [("tolerance_m", self.tolerance_m > 0, "positive"),
-                  ("tusimple_px_at_1280", self.tusimple_px_at_1280 > 0, "positive"),
-                  ("match_ratio", 0 < self.match_ratio <= 1, "in (0, 1]"),
-                  ("min_true_points", self.min_true_points >= 1, "at least 1")]
-        check_values("score config", self, checks)
+        check(self, "score config")
 
     def tolerances_px(self, width_px: int, metres_per_pixel: float) -> tuple[float, float]:
         """(metric tolerance, TuSimple tolerance) in pixels of a frame this wide."""

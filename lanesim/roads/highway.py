@@ -1,7 +1,7 @@
 """The highway generator behind ``lanesim net new highway``.
 
 :class:`HighwaySpec` is the few parameters a one-way motorway needs (lanes,
-length, curve radii, speed limit, lane width), checked against the ranges a
+length, curve radii, speed limit, lane width), whose rules are the ranges a
 study road can have; :func:`highway_road` turns it into a
 :class:`~lanesim.roads.plain.PlainRoad` with edges no longer than a kilometre.
 """
@@ -12,6 +12,7 @@ import math
 import re
 from dataclasses import dataclass
 
+from lanesim.config import check, not_allowed, option
 from lanesim.errors import LanesimError
 from lanesim.roads.geometry import Alignment, Piece
 from lanesim.roads.plain import PlainRoad
@@ -24,6 +25,8 @@ MAX_CURVE_RADIUS_M = 100_000.0
 #: Generated edges are at most this long, so a scenario can name where to start.
 MAX_EDGE_LENGTH_M = 1000.0
 
+#: How errors name a spec.
+WHERE = "net new highway"
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
@@ -31,56 +34,30 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 class HighwaySpec:
     """What ``lanesim net new highway`` builds: a one-way motorway."""
 
-    lanes: int = 3
-    """Lanes on every edge, 1..8."""
-    length_m: float = 4000.0
-    """Length of the centre line, at least 200 m."""
-    curve_radii_m: tuple[float, ...] = ()
-    """Radii of the curves in driving order; they turn left, right, left, ..."""
-    speed_mps: float = 36.1
-    """Speed limit on every lane (36.1 m/s = 130 km/h)."""
-    lane_width_m: float = 3.5
-    """Width of every lane."""
-    curve_turn_deg: float = 40.0
-    """How far each curve turns; less when the curves would take over half the road."""
+    lanes: int = option(3, min=1, max=8, doc="Lanes on every edge.")
+    length_m: float = option(4000.0, min=200.0, max=MAX_HIGHWAY_LENGTH_M,
+                             doc="Length of the centre line.")
+    curve_radii_m: tuple[float, ...] = option(
+        (), min=0.0, min_open=True, max=MAX_CURVE_RADIUS_M,
+        rule=(lambda radii: len(radii) <= MAX_CURVES, f"at most {MAX_CURVES} curves"),
+        doc="Radii of the curves in driving order; they turn left, right, left, ...")
+    speed_mps: float = option(36.1, min=1.0, max=70.0,
+                              doc="Speed limit on every lane (36.1 m/s = 130 km/h).")
+    lane_width_m: float = option(3.5, min=2.5, max=5.0, doc="Width of every lane.")
+    curve_turn_deg: float = option(40.0, min=0.0, min_open=True, max=90.0,
+                                   doc="How far each curve turns; less when the curves would "
+                                       "take over half the road.")
 
-    def validate(self, where: str = "highway") -> None:
-        """Raise a LanesimError naming the first parameter out of range."""
-        def bad(option: str, what: str, hint: str) -> LanesimError:
-            return LanesimError(f"{where} {option}", what, hint)
-
-        if isinstance(self.lanes, bool) or not isinstance(self.lanes, int) \
-                or not 1 <= self.lanes <= 8:
-            raise bad("--lanes", f"must be a whole number from 1 to 8, got {self.lanes}",
-                      "a highway has 1 to 8 lanes")
-        if not math.isfinite(self.length_m) or self.length_m < 200:
-            raise bad("--length-m", f"must be at least 200, got {self.length_m:g}",
-                      "give the road's length in metres")
-        if self.length_m > MAX_HIGHWAY_LENGTH_M:
-            raise bad("--length-m", f"must be at most {MAX_HIGHWAY_LENGTH_M:.0f}, got "
-                      f"{self.length_m:g}", "split a longer study road into several")
-        if not math.isfinite(self.speed_mps) or not 1 <= self.speed_mps <= 70:
-            raise bad("--speed-mps", f"must be from 1 to 70, got {self.speed_mps:g}",
-                      "the limit is in metres per second: 36.1 m/s = 130 km/h")
-        if not math.isfinite(self.lane_width_m) or not 2.5 <= self.lane_width_m <= 5.0:
-            raise bad("--lane-width-m", f"must be from 2.5 to 5.0, got {self.lane_width_m:g}",
-                      "motorway lanes are 3.2 to 3.75 m wide")
+    def __post_init__(self) -> None:
+        check(self, WHERE)
+        # The one rule between fields: a curve no tighter than the road is wide.
         road_width_m = self.lanes * self.lane_width_m
-        if len(self.curve_radii_m) > MAX_CURVES:
-            raise bad("--curve-radius-m", f"{len(self.curve_radii_m)} curves",
-                      f"give at most {MAX_CURVES}")
-        for radius_m in self.curve_radii_m:
-            if not math.isfinite(radius_m) or not 0 < radius_m <= MAX_CURVE_RADIUS_M:
-                raise bad("--curve-radius-m", f"must be greater than 0 and at most "
-                          f"{MAX_CURVE_RADIUS_M:.0f}, got {radius_m:g}",
-                          "give each curve's radius in metres")
-            if radius_m < max(30.0, 2 * road_width_m):
-                raise bad("--curve-radius-m",
-                          f"{radius_m:g} m is too tight for a {road_width_m:g} m wide road",
-                          f"use at least {max(30.0, 2 * road_width_m):g} m")
-        if not math.isfinite(self.curve_turn_deg) or not 0 < self.curve_turn_deg <= 90:
-            raise bad("--curve-turn-deg", f"must be in (0, 90], got {self.curve_turn_deg:g}",
-                      "each curve turns by this many degrees")
+        tightest_m = max(30.0, 2 * road_width_m)
+        for i, radius_m in enumerate(self.curve_radii_m):
+            if radius_m < tightest_m:
+                raise not_allowed(WHERE, f"curve_radii_m[{i}]", radius_m,
+                                  f"at least {tightest_m:g} m, or the curve is too tight for "
+                                  f"a {road_width_m:g} m wide road")
 
     def pieces(self) -> list[Piece]:
         """Straights and arcs alternating: S, A, S, A, ..., S (all straights equally long)."""
@@ -112,7 +89,6 @@ def highway_road(spec: HighwaySpec, name: str) -> PlainRoad:
     Edges end where a straight meets a curve and every kilometre, so a curve
     lies within one edge unless it is longer than that.
     """
-    spec.validate()
     alignment = Alignment(spec.pieces())
     stations, start_m = [0.0], 0.0
     for piece in alignment.pieces:

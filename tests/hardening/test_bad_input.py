@@ -125,10 +125,10 @@ def test_detect_with_a_bad_agent_leaves_no_overlays(tmp_path, run_cli):
 def test_net_new_refuses_absurd_sizes(tmp_path, run_cli):
     out = tmp_path / "road"
     refused(run_cli("net", "new", "highway", "--length-m", "1e9", "--out", out),
-            "--length-m", "at most")
-    refused(run_cli("net", "new", "highway", "--lanes", "80", "--out", out), "--lanes")
+            "length_m", "<= 100000")
+    refused(run_cli("net", "new", "highway", "--lanes", "80", "--out", out), "lanes = 80")
     refused(run_cli("net", "new", "highway", "--curve-radius-m", "1e12", "--out", out),
-            "--curve-radius-m")
+            "curve_radii_m[0]")
     assert list(tmp_path.iterdir()) == []  # no scratch folder either
 
 

@@ -167,14 +167,15 @@ def test_check_network_without_usable_route(tmp_path, run_cli, plain_road, lengt
 
 
 @pytest.mark.parametrize(("args", "what"), [
-    (["--lanes", "0"], "--lanes: must be a whole number from 1 to 8, got 0"),
-    (["--lanes", "9"], "got 9"),
+    (["--lanes", "0"], "net new highway: lanes = 0 is out of range (lanes must be >= 1 and <= 8)"),
+    (["--lanes", "9"], "lanes = 9 is out of range"),
     (["--lanes", "three"], "invalid int value"),
-    (["--length-m", "150"], "--length-m: must be at least 200"),
-    (["--curve-radius-m", "0"], "--curve-radius-m: must be greater than 0"),
-    (["--curve-radius-m", "-400"], "must be greater than 0"),
+    (["--length-m", "150"], "length_m = 150.0 is out of range (length_m must be >= 200"),
+    (["--curve-radius-m", "0"], "curve_radii_m[0] = 0.0 is out of range (curve_radii_m must "
+                                "be > 0"),
+    (["--curve-radius-m", "500", "--curve-radius-m", "-400"], "curve_radii_m[1] = -400.0"),
     (["--curve-radius-m", "10"], "too tight"),
-    (["--speed-mps", "0"], "--speed-mps"),
+    (["--speed-mps", "0"], "speed_mps = 0.0 is out of range"),
     (["--lanes", "1"], "no drivable route has two or more lanes"),
     (["--length-m", "300"], "longest drivable route is 300 m"),
     (["--name", "a b"], "not usable in file names"),

@@ -70,9 +70,21 @@ def test_highway_road_writes_plain_xml(tmp_path):
         ("0.00", "0.00"), ("1000.00", "0.00"), ("2000.00", "0.00")]
 
 
-def test_spec_validation_names_the_option():
+@pytest.mark.parametrize(("values", "line"), [
+    ({"lanes": 0}, "lanes = 0 is out of range (lanes must be >= 1 and <= 8)"),
+    ({"lanes": 2.0}, "lanes = 2.0 is not a whole number"),
+    ({"length_m": 150.0}, "length_m = 150.0 is out of range"),
+    ({"curve_radii_m": (float("nan"),)}, "curve_radii_m[0] = nan is not a finite number"),
+    ({"curve_radii_m": (400.0, 0.0)}, "curve_radii_m[1] = 0.0 is out of range"),
+    ({"curve_radii_m": (500.0,) * 51}, "curve_radii_m must be at most 50 curves"),
+    ({"lanes": 8, "curve_radii_m": (50.0,)}, "curve_radii_m[0] = 50.0 is not allowed "
+     "(curve_radii_m[0] must be at least 56 m, or the curve is too tight for a 28 m wide road)"),
+    ({"speed_mps": 80.0}, "speed_mps = 80.0 is out of range (speed_mps must be >= 1 and <= 70)"),
+    ({"lane_width_m": 2.0}, "lane_width_m = 2.0 is out of range"),
+    ({"curve_turn_deg": 0.0}, "curve_turn_deg = 0.0 is out of range"),
+])
+def test_a_bad_spec_is_refused_in_one_line_naming_the_field(values, line):
     with pytest.raises(LanesimError) as raised:
-        HighwaySpec(lanes=0).validate("net new highway")
-    assert raised.value.where == "net new highway --lanes"
-    with pytest.raises(LanesimError, match="greater than 0"):
-        HighwaySpec(curve_radii_m=(float("nan"),)).validate()
+        HighwaySpec(**values)
+    assert raised.value.where == "net new highway"
+    assert line in raised.value.line() and "\n" not in raised.value.line()
