@@ -8,6 +8,12 @@ file of the wrong kind, a dict without its ``config`` — is refused as one
 :class:`~lanesim.errors.LanesimError` line. :class:`DQNPolicy` is the greedy
 policy `lanesim eval` and batches run (``dqn`` is the bundled model,
 ``dqn:PATH`` any other checkpoint).
+
+The observation's shapes must match the env's (:func:`check_signature`). What a
+shape cannot tell — the ground the image covers (``[observation] image_across_m``,
+``image_along_m``, ``image_ahead_fraction``; 80×80 whatever the extent) — is
+recorded as ``image_view`` and handed to the env an agent is evaluated in
+(:func:`policy_overrides`), like the observation parts.
 """
 
 from __future__ import annotations
@@ -27,6 +33,9 @@ from lanesim.errors import LanesimError
 
 CHECKPOINT_NAME = "checkpoint.pt"
 BUNDLED_CHECKPOINT = Path(__file__).parent / "checkpoints" / "dqn_highway3_dense.pt"
+#: The image of a checkpoint that records none: the full frame's ground, ego centred
+#: (all there was before the extent could be set).
+LEGACY_IMAGE_VIEW = {"image_across_m": 0.0, "image_along_m": 0.0, "image_ahead_fraction": 0.5}
 FORMAT = "lanesim-dqn-1"
 REQUIRED = ("config", "observation_signature", "n_actions", "online")
 NOT_OURS_HINT = "give a file written by 'lanesim train'"
@@ -35,6 +44,17 @@ NOT_OURS_HINT = "give a file written by 'lanesim train'"
 def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
     """What a checkpoint must match: each observation key's shape and dtype."""
     return {k: [list(s.shape), str(s.dtype)] for k, s in space.spaces.items()}
+
+
+def image_view(cfg) -> dict[str, float]:
+    """The ground the image of ``cfg``'s training env covers, in metres (0s resolved)."""
+    from agents.dqn import scenario_overrides
+    from lanesim.scenario import load_scenario
+
+    obs = load_scenario(cfg.scenario, scenario_overrides(cfg)).observation
+    across_m, along_m = obs.image_ground_m
+    return {"image_across_m": across_m, "image_along_m": along_m,
+            "image_ahead_fraction": obs.image_ahead_fraction}
 
 
 def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episode: int,
@@ -49,6 +69,8 @@ def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episod
         "rng": {"numpy": rng.bit_generator.state, "python": random.getstate(),
                 "torch": torch.get_rng_state()},
     }
+    if "image" in signature:
+        state["image_view"] = image_view(cfg)
     with atomic_path(path) as tmp:
         torch.save(state, tmp)
     return path
@@ -148,8 +170,12 @@ def load_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | Non
 
 
 def policy_overrides(checkpoint: str | None) -> dict:
-    """The env settings a checkpoint was trained with (observation parts)."""
+    """The env settings a checkpoint was trained with (observation parts, and the
+    ground its image covers)."""
     from agents.dqn import scenario_overrides
 
     state = load_checkpoint(Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT)
-    return {"observation": scenario_overrides(checkpoint_config(state))["observation"]}
+    observation = scenario_overrides(checkpoint_config(state))["observation"]
+    if "image" in state["observation_signature"]:
+        observation.update(state.get("image_view", LEGACY_IMAGE_VIEW))
+    return {"observation": observation}
