@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from agents.dqn_config import DQNConfig
 from lanesim.atomic import atomic_path
 from lanesim.errors import LanesimError
 
@@ -104,20 +105,21 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return state
 
 
-def checkpoint_config(state: dict):
-    """The run's :class:`~agents.dqn.DQNConfig`; a checkpoint from before the compact
-    network's revisions were numbered holds revision 1."""
-    from agents.dqn import DQNConfig
-
+def checkpoint_config(state: dict) -> DQNConfig:
+    """The run's :class:`~agents.dqn_config.DQNConfig`, checked by its rules; a checkpoint
+    from before the compact network's revisions were numbered holds revision 1."""
+    where = state.get("path", "checkpoint")
     fields = {f.name for f in dataclasses.fields(DQNConfig)}
     config = dict(state["config"])
     unknown = sorted(set(config) - fields)
     if unknown:
-        raise LanesimError(state.get("path", "checkpoint"),
-                           f"config has unknown keys {', '.join(unknown)}",
+        raise LanesimError(where, f"config has unknown keys {', '.join(unknown)}",
                            "it was written by a newer lanesim; update lanesim")
     config.setdefault("net_version", 1)
-    return DQNConfig(**config)
+    try:
+        return DQNConfig(**config)
+    except LanesimError as err:  # named after the file, not the 'train' command
+        raise LanesimError(where, f"config: {err.what}", err.hint) from None
 
 
 def check_signature(state: dict, space: gym.spaces.Dict, where: str) -> None:

@@ -3,8 +3,11 @@
 Read top to bottom, in the manner of CleanRL's ``dqn.py`` (which, like this file,
 imports its replay buffer):
 
-1. :class:`DQNConfig` — every hyperparameter, with a one-line docstring each;
-   :func:`seed_preset` gives the seed study's values.
+1. :class:`~agents.dqn_config.DQNConfig` — every hyperparameter, each an
+   :func:`~lanesim.config.option` with its doc and rules (in :mod:`agents.dqn_config`,
+   which needs no torch: ``lanesim train`` derives its flags from it);
+   :func:`~agents.dqn_config.seed_preset` gives the seed study's values; the ε
+   schedule and the env settings a config asks for.
 2. Networks — ``seed``: Nature-DQN convolutions on the image stack, an LSTM(512)
    over the stacked sensor frames, concatenated into a dense 512 and the Q head
    (optionally dueling); ``compact``: a small CPU-friendly version of the same
@@ -31,7 +34,6 @@ from __future__ import annotations
 import math
 import os
 import random
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,110 +44,13 @@ import torch.nn.functional as F
 from torch import nn
 
 from agents.checkpoint import CHECKPOINT_NAME, load_policy, space_signature
+from agents.dqn_config import DQNConfig
 from agents.replay import ReplayMemory
 from agents.training import Run, TrainingLog, resolve_config, restore
-from lanesim.errors import LanesimError
 
-OBS_KINDS = ("image", "sensor", "both", "kinematics")
-COMPACT_VERSIONS = (1, 2)
 CPU = torch.device("cpu")
 
-# -- 1. configuration ----------------------------------------------------------
-
-
-@dataclass
-class DQNConfig:
-    """Hyperparameters of one training run."""
-
-    scenario: str = "highway3/dense"
-    """scenario the agent trains on (bundled name or TOML path)"""
-    obs: str = "both"
-    """inputs: 'image', 'sensor' or 'both' (plus the ego vector), or 'kinematics'
-    (highway-env's table of the nearest vehicles, through an MLP, plus the ego vector)"""
-    arch: str = "compact"
-    """network: 'seed' (Nature-DQN conv + LSTM 512) or 'compact' (CPU-friendly)"""
-    dueling: bool = False
-    """dueling value/advantage head"""
-    total_steps: int = 200_000
-    """environment steps (decisions) to train for, over all envs"""
-    num_envs: int = 1
-    """parallel environments (AsyncVectorEnv, spawn)"""
-    seed: int = 0
-    """seeds torch, numpy, exploration and the environments"""
-    buffer_size: int = 100_000
-    """replay memory capacity in transitions"""
-    learning_starts: int = 5_000
-    """Observing phase: random steps before the first update"""
-    train_frequency: int = 4
-    """env steps per gradient update"""
-    batch_size: int = 32
-    """transitions per gradient update"""
-    gamma: float = 0.99
-    """discount factor"""
-    n_step: int = 1
-    """rewards summed per replayed transition before bootstrapping (n-step returns);
-    a crash ends the sum, a time limit bootstraps from where it stopped"""
-    learning_rate: float = 2.5e-4
-    """Adam learning rate"""
-    adam_eps: float = 1.5e-4
-    """Adam epsilon (the seed preset uses the seed study's 1e-2)"""
-    target_update_steps: int = 2_000
-    """env steps between target-network copies"""
-    epsilon_start: float = 1.0
-    """exploration rate at the start of training"""
-    epsilon_end: float = 0.1
-    """exploration rate at the end of the schedule"""
-    epsilon_fraction: float = 0.4
-    """fraction of total_steps over which ε falls linearly"""
-    max_grad_norm: float = 10.0
-    """gradient clipping (L2 norm)"""
-    checkpoint_every: int = 10_000
-    """env steps between checkpoints"""
-    test_episodes: int = 2
-    """greedy episodes in the Testing phase"""
-    safety: str = "sumo"
-    """ego safety mode while training ('sumo' or 'none')"""
-    freeze_conv: bool = False
-    """keep the image convolutions fixed (transfer learning)"""
-    net_version: int = 2
-    """compact network revision: 1 the original (16c8s4-32c4s2 convs, 256 wide), 2 leaner
-    (8c4s4-16c3s2 convs, 128 wide; 2-3x cheaper updates); checkpoints without it are 1"""
-    torch_threads: int = 1
-    """learner's torch threads; 0: the cores the env processes leave free. 2 threads
-    were 1.45x faster on an idle 2-core machine but 5-10x slower on a busy one"""
-
-    def validate(self) -> DQNConfig:
-        checks = [
-            (self.obs in OBS_KINDS, "obs", f"one of {', '.join(OBS_KINDS)}"),
-            (self.arch in ("seed", "compact"), "arch", "'seed' or 'compact'"),
-            (self.net_version in COMPACT_VERSIONS, "net_version",
-             f"one of {', '.join(map(str, COMPACT_VERSIONS))}"),
-            (self.torch_threads >= 0, "torch_threads", "at least 0 (0: automatic)"),
-            (self.safety in ("sumo", "none"), "safety", "'sumo' or 'none'"),
-            (self.total_steps >= 1, "total_steps", "at least 1"),
-            (self.num_envs >= 1, "num_envs", "at least 1"),
-            (self.batch_size >= 1, "batch_size", "at least 1"),
-            (self.buffer_size >= self.batch_size, "buffer_size", "at least batch_size"),
-            (0 < self.gamma <= 1, "gamma", "in (0, 1]"),
-            (1 <= self.n_step <= 20, "n_step", "from 1 to 20"),
-            (0 <= self.epsilon_end <= self.epsilon_start <= 1, "epsilon", "0 ≤ end ≤ start ≤ 1"),
-            (0 < self.epsilon_fraction <= 1, "epsilon_fraction", "in (0, 1]"),
-            (self.train_frequency >= 1, "train_frequency", "at least 1"),
-        ]
-        for ok, key, allowed in checks:
-            if not ok:
-                raise LanesimError("train", f"{key} = {getattr(self, key, '?')!r} is not allowed",
-                                   f"{key} must be {allowed}")
-        return self
-
-
-def seed_preset(**changes) -> DQNConfig:
-    """The seed study's values: replay 100k, 50k observing, target every 10k, ..."""
-    base = dict(arch="seed", buffer_size=100_000, learning_starts=50_000,
-                target_update_steps=10_000, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
-                adam_eps=1e-2, epsilon_start=1.0, epsilon_end=0.1)
-    base.update(changes)
-    return DQNConfig(**base)
+# -- 1. configuration (DQNConfig itself: agents/dqn_config.py, so the CLI needs no torch) --
 
 
 def linear_epsilon(cfg: DQNConfig, step: int) -> float:

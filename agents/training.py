@@ -34,19 +34,19 @@ from agents.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from agents.dqn_config import DQNConfig
 from agents.replay import ReplayMemory
 from lanesim.atomic import atomic_open, atomic_path, write_text
 from lanesim.errors import LanesimError
 
 if TYPE_CHECKING:  # type hints only: agents.dqn imports this module
-    from agents.dqn import DQNConfig, Learner
+    from agents.dqn import Learner
 
 
 def resolve_config(cfg: DQNConfig, out: Path, resume: bool,
                    init_from: str | None = None) -> DQNConfig:
     """On resume the saved config wins (only a larger step budget is taken); a run
     initialised from a checkpoint takes that checkpoint's network revision."""
-    cfg.validate()
     if resume:
         saved = checkpoint_config(load_checkpoint(out / CHECKPOINT_NAME))
         cfg = dataclasses.replace(saved, total_steps=max(cfg.total_steps, saved.total_steps))

@@ -12,8 +12,8 @@ without ``--address``; ``--address auto`` joins a running cluster).
 from __future__ import annotations
 
 import argparse
-import ast
-import importlib.util
+import dataclasses
+import typing
 from pathlib import Path
 
 from lanesim.atomic import check_output_folder
@@ -24,43 +24,26 @@ from lanesim.errors import LanesimError
 _OWN_FLAGS = {"scenario"}
 #: Older spellings kept working.
 _ALIASES = {"total_steps": ["--steps"]}
+#: How a flag's text becomes a field's value (bool fields are --x / --no-x); ranges and
+#: choices are the config's own, checked when it is made.
+_FLAG_TYPES = {int: int, float: finite_float, str: str}
 
 
 def dqn_config_fields() -> list[dict]:
-    """``DQNConfig``'s fields (name, type, default, docstring) read from agents/dqn.py's
-    source, so ``lanesim --help`` does not import torch. Flags are derived from these,
-    as CleanRL derives its command line from its ``Args`` dataclass."""
-    spec = importlib.util.find_spec("agents")
-    if spec is None or not spec.submodule_search_locations:
+    """``DQNConfig``'s fields (name, type, default, doc, choices), read from their
+    :func:`~lanesim.config.option` metadata. Flags are derived from these, as CleanRL
+    derives its command line from its ``Args`` dataclass; :mod:`agents.dqn_config`
+    needs no torch, so ``lanesim --help`` does not wait for it."""
+    try:
+        from agents.dqn_config import DQNConfig
+    except ModuleNotFoundError as err:  # lanesim installed without the agents package
+        if err.name not in ("agents", "agents.dqn_config"):
+            raise
         return []
-    folder = Path(next(iter(spec.submodule_search_locations)))
-    # agents/dqn.py first; the class may live in a sibling module it imports from.
-    for source in [folder / "dqn.py", *sorted(folder.glob("*.py"))]:
-        if source.is_file() and "class DQNConfig" in (text := source.read_text("utf-8")):
-            break
-    else:
-        return []
-    constants: dict[str, tuple] = {}
-    for other in folder.glob("*.py"):
-        for n in ast.parse(other.read_text("utf-8")).body:
-            if (isinstance(n, ast.Assign) and isinstance(n.value, ast.Tuple)
-                    and all(isinstance(e, ast.Constant) for e in n.value.elts)):
-                constants.update({t.id: ast.literal_eval(n.value) for t in n.targets
-                                  if isinstance(t, ast.Name)})
-    tree = ast.parse(text)
-    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "DQNConfig")
-    fields: list[dict] = []
-    for node in cls.body:
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            fields.append({"name": node.target.id, "type": ast.unparse(node.annotation),
-                           "default": ast.literal_eval(node.value), "doc": ""})
-        elif (isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
-              and isinstance(node.value.value, str) and fields and not fields[-1]["doc"]):
-            fields[-1]["doc"] = " ".join(node.value.value.split())
-    for f in fields:
-        if f["name"] == "obs" and "OBS_KINDS" in constants:
-            f["choices"] = constants["OBS_KINDS"]
-    return fields
+    hints = typing.get_type_hints(DQNConfig)
+    return [{"name": f.name, "type": hints[f.name], "default": f.default,
+             "doc": f.metadata["doc"], "choices": f.metadata["choices"]}
+            for f in dataclasses.fields(DQNConfig)]
 
 
 def add_parser(sub) -> None:
@@ -73,14 +56,13 @@ def add_parser(sub) -> None:
         if f["name"] in _OWN_FLAGS:
             continue
         flags = [f"--{f['name'].replace('_', '-')}", *_ALIASES.get(f["name"], [])]
-        kind = {"int": int, "float": finite_float, "str": str}.get(f["type"])
         help_text = f"{f['doc']} (default: {f['default']})"
-        if f["type"] == "bool":
+        if f["type"] is bool:
             hyper.add_argument(*flags, dest=f["name"], action=argparse.BooleanOptionalAction,
                                default=None, help=help_text)
         else:
-            hyper.add_argument(*flags, dest=f["name"], type=kind, default=None,
-                               choices=f.get("choices"), help=help_text)
+            hyper.add_argument(*flags, dest=f["name"], type=_FLAG_TYPES[f["type"]], default=None,
+                               choices=f["choices"], help=help_text)
     p.add_argument("--preset", choices=("default", "seed"), default="default",
                    help="'seed': the seed study's hyperparameters (flags override them)")
     p.add_argument("--out", type=Path, default=None, help="output folder")
@@ -114,7 +96,8 @@ def _check_fit(cfg, init_from: str | None) -> None:
 
 def main(options: argparse.Namespace) -> int:
     try:
-        from agents.dqn import DQNConfig, seed_preset, train
+        from agents.dqn import train
+        from agents.dqn_config import DQNConfig, seed_preset
     except ModuleNotFoundError as err:
         raise LanesimError("train", f"cannot import {err.name}", "install torch") from None
     from lanesim.scenario import resolve_scenario_path
@@ -131,7 +114,6 @@ def main(options: argparse.Namespace) -> int:
         if value is not None and f["name"] not in _OWN_FLAGS:
             fields[f["name"]] = value
     cfg = seed_preset(**fields) if options.preset == "seed" else DQNConfig(**fields)
-    cfg.validate()
     if cfg.learning_starts >= cfg.total_steps:
         print(f"note: --steps {cfg.total_steps} ends inside the observing phase: no gradient "
               f"update will happen: learning starts at {cfg.learning_starts} "
