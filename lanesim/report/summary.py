@@ -18,12 +18,12 @@ import pandas as pd
 
 from lanesim.atomic import atomic_open
 from lanesim.report.stats import t_critical
+from lanesim.rewards import TERMS
 
 SUMMARY_KPIS = [
     "avg_speed_kmh", "avg_speed_mps", "distance_m", "overtakes", "overtaken_by",
     "lane_changes", "lane_changes_per_km", "collisions", "min_ttc_s", "return",
-    "reward_speed", "reward_collision", "reward_lane_change", "reward_lane_centre",
-    "reward_refused", "steps", "sim_time_s", "wall_time_s",
+    *(f"reward_{term}" for term in TERMS), "steps", "sim_time_s", "wall_time_s",
 ]
 REASONS = ["arrived", "collision", "timeout", "teleport"]
 #: Fewer episodes (or pairs) than this per row make its intervals too wide to rely on.
