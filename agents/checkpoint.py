@@ -58,6 +58,16 @@ def image_view(cfg) -> dict[str, float]:
             "image_ahead_fraction": obs.image_ahead_fraction}
 
 
+def shield_settings(cfg) -> dict[str, float]:
+    """The safety layer's settings for ``cfg``'s training scenario (:mod:`agents.shield`)."""
+    from agents.dqn import scenario_overrides
+    from agents.shield import shield_config_for
+    from lanesim.scenario import load_scenario
+
+    return dataclasses.asdict(shield_config_for(load_scenario(cfg.scenario,
+                                                              scenario_overrides(cfg))))
+
+
 def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episode: int,
                     epsilon: float, rng: np.random.Generator, n_actions: int) -> Path:
     """Write atomically (:func:`lanesim.atomic.atomic_path`), plain types only."""
@@ -72,6 +82,8 @@ def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episod
     }
     if "image" in signature:
         state["image_view"] = image_view(cfg)
+    if cfg.shield:  # the policy drives behind the same layer wherever it is loaded
+        state["shield"] = shield_settings(cfg)
     with atomic_path(path) as tmp:
         torch.save(state, tmp)
     return path
@@ -149,6 +161,11 @@ class DQNPolicy:
         self.net = make_network(checkpoint_config(state), self.signature, state["n_actions"])
         self.net.load_state_dict(state["online"])
         self.net.eval()
+        self.shield = None
+        if "shield" in state:  # trained behind its safety layer: it drives behind it
+            from agents.shield import SafetyShield, ShieldConfig
+
+            self.shield = SafetyShield(ShieldConfig(**state["shield"]))
 
     def reset(self, seed: int | None = None) -> None:
         pass
@@ -158,6 +175,11 @@ class DQNPolicy:
 
         batch = {k: obs[k][None] for k in self.signature}
         mask = (info or {}).get("action_mask")
+        if self.shield is not None:
+            from agents.shield import shielded
+
+            allowed = np.ones(5, bool) if mask is None else mask
+            mask = shielded(allowed, self.shield.mask(obs["sensor"], obs["ego"]))
         return int(greedy_actions(self.net, batch, None if mask is None else mask[None])[0])
 
 

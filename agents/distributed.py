@@ -35,6 +35,7 @@ from agents.dqn import (
     finish,
     linear_epsilon,
     make_network,
+    make_shield,
     make_vector_env,
     start_run,
 )
@@ -117,7 +118,8 @@ class SimulationActor:
         self.net = make_network(self.cfg, signature, int(self.envs.single_action_space.n))
         self.net.eval()
         self.recorder = EventRecorder()
-        self.collector = Collector(self.envs, self.recorder, np.random.default_rng(seed))
+        self.collector = Collector(self.envs, self.recorder, np.random.default_rng(seed),
+                                   make_shield(self.cfg))
         self.collector.reset([seed])
 
     def pid(self) -> int:

@@ -46,6 +46,7 @@ from torch import nn
 from agents.checkpoint import CHECKPOINT_NAME, load_policy, space_signature
 from agents.dqn_config import DQNConfig
 from agents.replay import ReplayMemory
+from agents.shield import SafetyShield, ShieldConfig, shielded
 from agents.training import Run, TrainingLog, resolve_config, restore
 
 CPU = torch.device("cpu")
@@ -66,6 +67,15 @@ def scenario_overrides(cfg: DQNConfig) -> dict:
                             "sensor": cfg.obs in ("sensor", "both"), "ego": True,
                             "kinematics": cfg.obs == "kinematics"},
             "ego": {"safety": cfg.safety}}
+
+
+def make_shield(cfg: DQNConfig) -> SafetyShield | None:
+    """The safety layer a run trains behind (``cfg.shield``), set for its scenario."""
+    if not cfg.shield:
+        return None
+    from agents.checkpoint import shield_settings
+
+    return SafetyShield(ShieldConfig(**shield_settings(cfg)))
 
 
 # -- 2. networks -----------------------------------------------------------------
@@ -299,15 +309,22 @@ class Collector:
     whose events the learner replays into its memory. Stream ``k`` is env ``k``.
     """
 
-    def __init__(self, envs: gym.vector.VectorEnv, sink, rng: np.random.Generator) -> None:
+    def __init__(self, envs: gym.vector.VectorEnv, sink, rng: np.random.Generator,
+                 shield: SafetyShield | None = None) -> None:
         self.envs, self.sink, self.rng = envs, sink, rng
         self.n = envs.num_envs
+        self.shield = shield  # explores and acts only among the actions it finds safe
+
+    def _mask(self, obs: dict[str, np.ndarray], env_mask: np.ndarray) -> np.ndarray:
+        if self.shield is None:
+            return env_mask
+        return shielded(env_mask, self.shield.masks(obs["sensor"], obs["ego"]))
 
     def reset(self, seeds: list[int]) -> None:
         self.obs, infos = self.envs.reset(seed=seeds)
         for k in range(self.n):
             self.sink.add_observation(k, _single(self.obs, k), first=True)
-        self.mask = infos["action_mask"]
+        self.mask = self._mask(self.obs, infos["action_mask"])
         self.ended = np.zeros(self.n, bool)
 
     def step(self, net: nn.Module, epsilon: float, while_stepping=None) -> list[dict]:
@@ -341,7 +358,7 @@ class Collector:
         finished = [{"stream": int(k), **{key: infos["kpi"][key][k] for key in infos["kpi"]}}
                     for k in np.flatnonzero(~self.ended & (terminated | truncated))]
         self.ended = terminated | truncated
-        self.obs, self.mask = next_obs, infos["action_mask"]
+        self.obs, self.mask = next_obs, self._mask(next_obs, infos["action_mask"])
         return finished
 
 
@@ -378,7 +395,7 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
         log(f"replay memory: {memory.bytes_per_transition():.0f} bytes per transition, "
             f"{memory.bytes_per_transition() * cfg.buffer_size / 2**20:.0f} MiB for "
             f"{cfg.buffer_size} transitions")
-        collector = Collector(envs, memory, run.rng)
+        collector = Collector(envs, memory, run.rng, make_shield(cfg))
         collector.reset([cfg.seed * 1000 + run.episode + k for k in range(cfg.num_envs)])
         loss, epsilon = math.nan, 1.0
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from lanesim.config import check, option
+from lanesim.config import check, not_allowed, option
 
 OBS_KINDS = ("image", "sensor", "both", "kinematics")
 COMPACT_VERSIONS = (1, 2)
@@ -62,6 +62,9 @@ class DQNConfig:
     test_episodes: int = option(2, min=0, doc="greedy episodes in the Testing phase")
     safety: str = option("sumo", choices=("sumo", "none"), doc="ego safety mode while "
                          "training ('sumo' or 'none')")
+    shield: bool = option(False, doc="drive behind the agent's own safety layer "
+                          "(agents.shield): actions its sensor finds unsafe are masked, in "
+                          "training and wherever the checkpoint drives; needs the sensor")
     freeze_conv: bool = option(False, doc="keep the image convolutions fixed (transfer "
                                "learning)")
     net_version: int = option(2, choices=COMPACT_VERSIONS, doc="compact network revision: 1 "
@@ -74,6 +77,9 @@ class DQNConfig:
 
     def __post_init__(self) -> None:
         check(self, "train")
+        if self.shield and self.obs not in ("sensor", "both"):  # the layer reads the rays
+            raise not_allowed("train", "shield", self.shield, "false unless obs is 'sensor' "
+                              "or 'both' (the safety layer reads the ray sensor)")
 
 
 def seed_preset(**changes) -> DQNConfig:

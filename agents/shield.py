@@ -1,0 +1,171 @@
+"""A safety layer for the DQN, read from its own sensor: which actions are safe now.
+
+The DQN picks high-level actions; this layer removes the ones that would bring
+the ego too close to another vehicle, as the safety layer of Mirchevska et al.
+(2018, "High-level decision making for safe and reasonable autonomous lane
+changing using reinforcement learning") does for lane changes. It is part of the
+agent, not of the simulator: it sees only what the policy sees — the 360-ray
+sensor's two newest frames and the ego vector — and SUMO's guard stays off
+(``ego.safety = "none"``). Trained behind it, the network learns which of the
+safe actions drive fastest.
+
+From the rays' hit points (ego frame: ahead, right) the layer finds, in the
+ego's lane and in each neighbouring lane, the nearest obstacle ahead and behind
+and, from the frame before, how fast each gap closes. Then, with the ego's
+speed *v* and the next target speed *u* of an action:
+
+* **ahead** (every action, in the lane it drives into): the gap left after one
+  decision must still hold ``margin_m + u·reaction_s + u²/2b − v_l²/2B``, where
+  *v_l* is the obstacle's speed (*v* − closing speed), *b* the ego's braking
+  and *B* the hardest the obstacle may brake: the ego can stop behind it even
+  if it brakes. SLOWER is always allowed (braking never shortens the gap ahead).
+* **behind** (lane changes): a vehicle behind in the target lane, closing at
+  *c*, must keep ``rear_headway_s`` at its speed and must not have to brake
+  harder than ``yield_mps2`` to keep ``margin_m``:
+  ``gap ≥ margin_m + (v + c)·rear_headway_s + c·reaction_s + c²/2·yield_mps2``.
+
+Lane bands are ``lane_width_m`` wide around the ego's lane centre (the ego
+vector's lateral offset). The margin must exceed SUMO's minimum gap (2.5 m by
+default), below which SUMO counts a collision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lanesim.actions import Action
+from lanesim.config import check, option
+
+#: Ego vector entries (lanesim.observations): speed ÷ max, target ÷ max, …, offset ÷ half width.
+_SPEED, _TARGET, _OFFSET = 0, 1, 4
+#: Lane bands: the ego's lane and its neighbours (right of the ego is positive).
+_LEFT, _OWN, _RIGHT = -1, 0, 1
+
+
+@dataclass(frozen=True)
+class ShieldConfig:
+    """The layer's assumptions; the defaults fit the bundled roads and vehicle types."""
+
+    range_m: float = option(100.0, min=1.0, doc="the sensor's range (a reading × this = metres)")
+    max_speed_mps: float = option(36.1, min=1.0, doc="the ego's top speed (ego vector ÷ this)")
+    speed_step_mps: float = option(2.0, min=0.1, doc="FASTER/SLOWER change of the target speed")
+    decision_s: float = option(0.5, min=0.01, doc="time between decisions (sensor frames)")
+    lane_width_m: float = option(3.5, min=2.0, max=6.0, doc="lane width of the road")
+    ego_half_length_m: float = option(2.5, min=0.5, doc="the ray origin (ego centre) to its "
+                                      "bumpers")
+    margin_m: float = option(4.0, min=0.0, doc="gap kept in every case (SUMO counts a "
+                             "collision below its 2.5 m minimum gap)")
+    reaction_s: float = option(0.5, min=0.0, doc="time before braking starts (one decision)")
+    brake_mps2: float = option(4.0, min=0.5, doc="the ego's braking by SLOWER")
+    other_brake_mps2: float = option(4.5, min=0.5, doc="hardest braking assumed of others")
+    accel_mps2: float = option(2.6, min=0.1, doc="the ego's acceleration")
+    yield_mps2: float = option(2.0, min=0.1, doc="braking a vehicle behind may be asked for "
+                               "after a lane change")
+    rear_headway_s: float = option(0.5, min=0.0, doc="time gap left to a vehicle behind in "
+                                   "the target lane, at its speed")
+
+    def __post_init__(self) -> None:
+        check(self, "shield")
+
+
+class SafetyShield:
+    """``mask(obs)``: which of the five actions are safe, from the sensor and ego vector."""
+
+    def __init__(self, config: ShieldConfig | None = None, rays: int = 360) -> None:
+        self.cfg = config or ShieldConfig()
+        angles = np.radians(np.arange(rays) * (360.0 / rays))  # clockwise from the heading
+        self._ahead, self._right = np.cos(angles), np.sin(angles)
+
+    def gaps(self, rays: np.ndarray, offset_m: float) -> dict[tuple[int, str], float]:
+        """Bumper-to-obstacle gaps (m) ahead and behind per lane band; inf where none."""
+        cfg = self.cfg
+        seen = rays < 1.0
+        dist = rays[seen] * cfg.range_m
+        ahead, right = dist * self._ahead[seen], dist * self._right[seen]
+        # The band of a hit point: lanes counted from the ego lane's centre, which lies
+        # ``offset_m`` to the ego's right (the ego vector's offset is positive to the left).
+        band = np.floor((right - offset_m) / cfg.lane_width_m + 0.5)
+        out = {}
+        for lane in (_LEFT, _OWN, _RIGHT):
+            mine = band == lane
+            front = ahead[mine & (ahead > 0)] - cfg.ego_half_length_m
+            back = -ahead[mine & (ahead <= 0)] - cfg.ego_half_length_m
+            out[lane, "ahead"] = float(max(front.min(), 0.0)) if len(front) else np.inf
+            out[lane, "behind"] = float(max(back.min(), 0.0)) if len(back) else np.inf
+        return out
+
+    def mask(self, sensor: np.ndarray, ego: np.ndarray) -> np.ndarray:
+        """bool (5,) for one observation: ``sensor`` (stack, rays) ÷ range, ``ego`` vector."""
+        cfg = self.cfg
+        speed = float(ego[_SPEED]) * cfg.max_speed_mps
+        target = float(ego[_TARGET]) * cfg.max_speed_mps
+        offset = float(ego[_OFFSET]) * cfg.lane_width_m / 2
+        now = self.gaps(sensor[-1], offset)
+        before = self.gaps(sensor[-2], offset) if len(sensor) > 1 else now
+
+        def closing(key) -> float:  # m/s the gap shrinks; 0 where it was not seen twice
+            a, b = before[key], now[key]
+            if not (np.isfinite(a) and np.isfinite(b)):
+                return 0.0
+            return float(np.clip((a - b) / cfg.decision_s, -20.0, 20.0))
+
+        def ahead_ok(lane: int, next_target: float) -> bool:
+            gap = now[lane, "ahead"]
+            if not np.isfinite(gap):
+                return True
+            lead = max(speed - closing((lane, "ahead")), 0.0)
+            dt = cfg.decision_s
+            # The ego's speed after one decision, within its acceleration limits.
+            u = float(np.clip(next_target, speed - cfg.brake_mps2 * dt,
+                              speed + cfg.accel_mps2 * dt))
+            left = gap - (speed + u) / 2 * dt + lead * dt
+            need = (cfg.margin_m + u * cfg.reaction_s + u * u / (2 * cfg.brake_mps2)
+                    - lead * lead / (2 * cfg.other_brake_mps2))
+            return left >= max(need, cfg.margin_m)
+
+        def behind_ok(lane: int) -> bool:
+            gap = now[lane, "behind"]
+            if not np.isfinite(gap):
+                return True
+            c = max(closing((lane, "behind")), 0.0)
+            return gap >= (cfg.margin_m + (speed + c) * cfg.rear_headway_s
+                           + c * cfg.reaction_s + c * c / (2 * cfg.yield_mps2))
+
+        step = cfg.speed_step_mps
+        safe = np.zeros(len(Action), bool)
+        safe[Action.SLOWER] = True
+        safe[Action.IDLE] = ahead_ok(_OWN, target)
+        safe[Action.FASTER] = ahead_ok(_OWN, min(target + step, cfg.max_speed_mps))
+        for action, lane in ((Action.LANE_LEFT, _LEFT), (Action.LANE_RIGHT, _RIGHT)):
+            safe[action] = (ahead_ok(lane, target) and behind_ok(lane)
+                            and now[lane, "ahead"] > 0 and now[lane, "behind"] > 0)
+        return safe
+
+    def masks(self, sensor: np.ndarray, ego: np.ndarray) -> np.ndarray:
+        """bool (n, 5) for a batch: ``sensor`` (n, stack, rays), ``ego`` (n, k)."""
+        return np.stack([self.mask(s, e) for s, e in zip(sensor, ego, strict=True)])
+
+
+def shield_config_for(scenario) -> ShieldConfig:
+    """The layer's settings for a :class:`~lanesim.scenario.Scenario`: its sensor range,
+    the ego's top speed and speed step, the decision interval and the road's lane
+    width (the median over its lanes)."""
+    from lanesim.network import RoadNetwork
+
+    network = RoadNetwork(scenario.network_file)
+    widths = [lane.width_m for edge in network.edges.values() for lane in edge.lanes]
+    return ShieldConfig(range_m=scenario.observation.sensor_range_m,
+                        max_speed_mps=scenario.ego.max_speed_mps,
+                        speed_step_mps=scenario.ego.speed_step_mps,
+                        decision_s=scenario.episode.decision_interval_s,
+                        lane_width_m=float(np.median(widths)) if widths else 3.5)
+
+
+def shielded(env_mask: np.ndarray, safe: np.ndarray) -> np.ndarray:
+    """The actions both the env allows and the layer finds safe; SLOWER if none is."""
+    both = np.asarray(env_mask, bool) & safe
+    empty = ~both.any(axis=-1)
+    both[..., Action.SLOWER] |= empty
+    return both

@@ -1,0 +1,137 @@
+"""The DQN's safety layer on hand-made scenes, read through the real ray sensor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.shield import SafetyShield, ShieldConfig, shielded
+from lanesim.actions import Action
+from lanesim.errors import LanesimError
+from lanesim.sensor import RaySensor
+from tests.scene import ego_at, relative, vehicles
+
+LANE_M = 3.5
+SENSOR = RaySensor()
+SHIELD = SafetyShield(ShieldConfig(lane_width_m=LANE_M))
+EGO = ego_at((0.0, 0.0), 0.0, speed_mps=25.0)  # heading north, its centre at the origin
+
+
+def frame(*cars) -> np.ndarray:
+    """Sensor reading with cars at (ahead_m, left_m) of the ego's centre (5 m × 1.8 m)."""
+    nb = vehicles(*[(relative(EGO, ahead, left), 0.0, 5.0, 1.8) for ahead, left in cars])
+    return SENSOR.read(EGO, nb) if cars else SENSOR.read(EGO)
+
+
+def ego_vector(speed_mps: float) -> np.ndarray:
+    """The env's ego vector: speed and target speed ÷ 36.1 m/s, middle of 3 lanes, centred."""
+    return np.array([speed_mps / 36.1, speed_mps / 36.1, 0.5, 3 / 8, 0.0, 0.0], np.float32)
+
+
+def safe(now, before=None, speed_mps=25.0) -> dict[str, bool]:
+    stack = np.stack([before if before is not None else now, now])
+    mask = SHIELD.mask(stack, ego_vector(speed_mps))
+    return {a.name: bool(mask[a]) for a in Action}
+
+
+def test_open_road_every_action_is_safe():
+    assert all(safe(frame()).values())
+
+
+def test_gaps_per_lane_from_the_rays():
+    gaps = SHIELD.gaps(frame((30.0, 0.0), (-20.0, LANE_M), (12.0, -LANE_M)), 0.0)
+    # Bumper to bumper: centres 30 m apart, half lengths 2.5 + 2.5.
+    assert gaps[0, "ahead"] == pytest.approx(25.0, abs=0.3)
+    assert gaps[-1, "behind"] == pytest.approx(15.0, abs=0.3)  # left lane, behind
+    assert gaps[1, "ahead"] == pytest.approx(7.0, abs=0.3)     # right lane, ahead
+    assert gaps[0, "behind"] == np.inf and gaps[-1, "ahead"] == np.inf
+
+
+def test_close_leader_at_the_same_speed_leaves_only_braking():
+    # 10 m bumper gap at 25 m/s: far under the 4 m + 12.5 m + braking-difference need.
+    got = safe(frame((15.0, 0.0)))
+    assert got["SLOWER"] and not got["IDLE"] and not got["FASTER"]
+
+
+def test_far_leader_at_the_same_speed_is_safe():
+    got = safe(frame((80.0, 0.0)))
+    assert got["IDLE"] and got["FASTER"]
+
+
+def test_a_closing_leader_needs_more_room_than_a_steady_one():
+    # 40 m gap: enough at equal speeds; closing at 10 m/s (gap 45 → 40 in 0.5 s) it is not.
+    assert safe(frame((45.0, 0.0)), before=frame((45.0, 0.0)))["IDLE"]
+    assert not safe(frame((45.0, 0.0)), before=frame((50.0, 0.0)))["IDLE"]
+
+
+def test_no_lane_change_into_a_car_alongside():
+    got = safe(frame((0.0, LANE_M)))  # a car right beside, in the left lane
+    assert not got["LANE_LEFT"] and got["LANE_RIGHT"] and got["IDLE"]
+
+
+def test_lane_change_waits_for_a_fast_car_behind():
+    # 30 m behind in the right lane: fine at equal speeds, not when it closes at 10 m/s.
+    assert safe(frame((-35.0, -LANE_M)))["LANE_RIGHT"]
+    assert not safe(frame((-35.0, -LANE_M)), before=frame((-40.0, -LANE_M)))["LANE_RIGHT"]
+    # A car 8 m behind is too close even at equal speeds (rear time gap 0.5 s × 25 m/s).
+    assert not safe(frame((-13.0, -LANE_M)))["LANE_RIGHT"]
+
+
+def test_shielded_keeps_the_env_mask_and_falls_back_to_braking():
+    env_mask = np.array([False, True, True, True, True])  # no lane to the left
+    layer = np.array([True, False, True, False, True])
+    assert shielded(env_mask, layer).tolist() == [False, False, True, False, True]
+    none = shielded(np.array([True, True, True, True, False]), np.zeros(5, bool))
+    assert none.tolist() == [False, False, False, False, True]
+    batch = shielded(np.ones((2, 5), bool), np.array([[1, 0, 0, 0, 0], [0] * 5], bool))
+    assert batch.tolist() == [[True, False, False, False, False],
+                              [False, False, False, False, True]]
+
+
+@pytest.mark.parametrize(("key", "value"), [("margin_m", -1.0), ("lane_width_m", 1.0),
+                                            ("brake_mps2", 0.0)])
+def test_bad_settings_are_refused(key, value):
+    with pytest.raises(LanesimError, match=key):
+        ShieldConfig(**{key: value})
+
+
+def test_trained_behind_the_layer_the_checkpoint_drives_behind_it(tmp_path):
+    """A real (tiny) run with the layer: the checkpoint records its settings, and the
+    policy it loads as never picks an action the layer forbids, in real SUMO."""
+    from agents.checkpoint import load_checkpoint, load_policy, policy_overrides
+    from agents.dqn import DQNConfig, train
+    from lanesim.env import HighwayEnv
+    from tests.roads import short_highway3_scenario
+
+    scenario = short_highway3_scenario(tmp_path, 1200, 20, 15)
+    cfg = DQNConfig(scenario=scenario, obs="sensor", total_steps=120, learning_starts=40,
+                    buffer_size=500, batch_size=8, target_update_steps=40,
+                    checkpoint_every=120, test_episodes=0, seed=3, safety="none",
+                    shield=True)
+    ckpt = train(cfg, tmp_path / "run", quiet=True, log=lambda *_: None)
+    state = load_checkpoint(ckpt)
+    assert state["shield"]["lane_width_m"] == pytest.approx(3.5)  # the road's lanes
+    assert state["shield"]["decision_s"] == pytest.approx(0.5)
+    overrides = policy_overrides(str(ckpt))
+    overrides.setdefault("ego", {})["safety"] = "none"
+    with HighwayEnv(scenario, overrides=overrides) as env:
+        policy = load_policy(str(ckpt), env.observation_space)
+        layer = SafetyShield(ShieldConfig(**state["shield"]))
+        obs, info = env.reset(seed=5)
+        forbidden = 0
+        for _ in range(30):
+            allowed = shielded(info["action_mask"], layer.mask(obs["sensor"], obs["ego"]))
+            action = policy.act(obs, info)
+            assert allowed[action]
+            forbidden += int((~allowed).sum())
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                break
+        assert forbidden > 0  # dense traffic: the layer had something to forbid
+
+
+def test_the_layer_needs_the_sensor():
+    from agents.dqn import DQNConfig
+
+    with pytest.raises(LanesimError, match="shield = True is not allowed"):
+        DQNConfig(obs="kinematics", shield=True)
