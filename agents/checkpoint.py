@@ -6,8 +6,8 @@ A checkpoint is data, never code: it holds only tensors and plain Python values
 while it is read. Anything that is not a lanesim checkpoint — another pickle, a
 file of the wrong kind, a dict without its ``config`` — is refused as one
 :class:`~lanesim.errors.LanesimError` line. :class:`DQNPolicy` is the greedy
-policy `lanesim eval` and batches run (``dqn`` is the bundled model,
-``dqn:PATH`` any other checkpoint).
+policy `lanesim eval` and batches run (``dqn`` and ``dqn_safe`` are the bundled
+models, ``dqn:PATH`` any other checkpoint).
 
 The observation's shapes must match the env's (:func:`check_signature`). What a
 shape cannot tell — the ground the image covers (``[observation] image_across_m``,
@@ -34,6 +34,11 @@ from lanesim.errors import LanesimError
 
 CHECKPOINT_NAME = "checkpoint.pt"
 BUNDLED_CHECKPOINT = Path(__file__).parent / "checkpoints" / "dqn_highway3_dense.pt"
+#: The bundled model that drives without SUMO's guard, behind its own safety layer
+#: (:mod:`agents.shield`); the ``dqn_safe`` agent.
+SAFE_CHECKPOINT = Path(__file__).parent / "checkpoints" / "dqn_safe_highway3_dense.pt"
+#: Bundled agent name → its checkpoint.
+BUNDLED = {"dqn": BUNDLED_CHECKPOINT, "dqn_safe": SAFE_CHECKPOINT}
 #: The image of a checkpoint that records none: the full frame's ground, ego centred
 #: (all there was before the extent could be set).
 LEGACY_IMAGE_VIEW = {"image_across_m": 0.0, "image_along_m": 0.0, "image_ahead_fraction": 0.5}
@@ -183,22 +188,30 @@ class DQNPolicy:
         return int(greedy_actions(self.net, batch, None if mask is None else mask[None])[0])
 
 
-def load_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | None) -> DQNPolicy:
-    """Registry factory for ``dqn`` (the bundled model) and ``dqn:<checkpoint>``."""
-    path = Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT
+def load_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | None,
+                bundled: str = "dqn") -> DQNPolicy:
+    """Registry factory for ``dqn`` / ``dqn_safe`` (bundled models, ``checkpoint``
+    None) and ``dqn:<checkpoint>``."""
+    path = Path(checkpoint) if checkpoint else BUNDLED[bundled]
     state = load_checkpoint(path)
-    name = f"dqn:{checkpoint}" if checkpoint else "dqn"
+    name = f"dqn:{checkpoint}" if checkpoint else bundled
     if observation_space is not None:
         check_signature(state, observation_space, f"agent '{name}'")
     return DQNPolicy(state, name)
 
 
-def policy_overrides(checkpoint: str | None) -> dict:
-    """The env settings a checkpoint was trained with (observation parts, and the
-    ground its image covers)."""
+def load_safe_policy(checkpoint: None, observation_space: gym.spaces.Dict | None
+                     ) -> DQNPolicy:
+    """Registry factory for ``dqn_safe``."""
+    return load_policy(checkpoint, observation_space, bundled="dqn_safe")
+
+
+def policy_overrides(checkpoint: str | None, bundled: str = "dqn") -> dict:
+    """The env settings a checkpoint (or bundled model) was trained with: observation
+    parts, and the ground its image covers."""
     from agents.dqn import scenario_overrides
 
-    state = load_checkpoint(Path(checkpoint) if checkpoint else BUNDLED_CHECKPOINT)
+    state = load_checkpoint(Path(checkpoint) if checkpoint else BUNDLED[bundled])
     observation = scenario_overrides(checkpoint_config(state))["observation"]
     if "image" in state["observation_signature"]:
         observation.update(state.get("image_view", LEGACY_IMAGE_VIEW))

@@ -11,22 +11,28 @@ safe actions drive fastest.
 
 From the rays' hit points (ego frame: ahead, right) the layer finds, in the
 ego's lane and in each neighbouring lane, the nearest obstacle ahead and behind
-and, from the frame before, how fast each gap closes. Then, with the ego's
-speed *v* and the next target speed *u* of an action:
+and, from the same vehicle's hit points in the frame before (matched by
+position, whichever lane it was in), how fast each gap closes; an obstacle not
+seen before (and every obstacle at an episode's first decision, when the frames
+repeat) is assumed to close at ``unseen_closing_mps``. Then, with the
+ego's speed *v* and the next target speed *u* of an action:
 
 * **ahead** (every action, in the lane it drives into): the gap left after one
   decision must still hold ``margin_m + u·reaction_s + u²/2b − v_l²/2B``, where
   *v_l* is the obstacle's speed (*v* − closing speed), *b* the ego's braking
   and *B* the hardest the obstacle may brake: the ego can stop behind it even
   if it brakes. SLOWER is always allowed (braking never shortens the gap ahead).
+  While the ego's body reaches into a neighbouring lane (a lane change under
+  way) IDLE and FASTER must be safe in both lanes.
 * **behind** (lane changes): a vehicle behind in the target lane, closing at
   *c*, must keep ``rear_headway_s`` at its speed and must not have to brake
   harder than ``yield_mps2`` to keep ``margin_m``:
   ``gap ≥ margin_m + (v + c)·rear_headway_s + c·reaction_s + c²/2·yield_mps2``.
 
 Lane bands are ``lane_width_m`` wide around the ego's lane centre (the ego
-vector's lateral offset). The margin must exceed SUMO's minimum gap (2.5 m by
-default), below which SUMO counts a collision.
+vector's lateral offset), plus ``band_overlap_m`` into each neighbour. The
+margin must exceed SUMO's minimum gap (2.5 m by default), below which SUMO
+counts a collision.
 """
 
 from __future__ import annotations
@@ -65,6 +71,15 @@ class ShieldConfig:
                                "after a lane change")
     rear_headway_s: float = option(0.5, min=0.0, doc="time gap left to a vehicle behind in "
                                    "the target lane, at its speed")
+    band_overlap_m: float = option(0.4, min=0.0, max=1.0, doc="how far a lane's band "
+                                   "reaches into its neighbours")
+    ego_half_width_m: float = option(0.9, min=0.3, doc="the ego's centre to its sides")
+    match_m: float = option(12.0, min=0.5, doc="how far along the road an obstacle may have "
+                            "moved between two frames and still be taken for the same")
+    match_side_m: float = option(2.0, min=0.1, doc="the same, across the road (a vehicle's "
+                                 "width plus a lane change's half second)")
+    unseen_closing_mps: float = option(10.0, min=0.0, doc="closing speed assumed of an "
+                                       "obstacle not seen in the frame before")
 
     def __post_init__(self) -> None:
         check(self, "shield")
@@ -78,23 +93,50 @@ class SafetyShield:
         angles = np.radians(np.arange(rays) * (360.0 / rays))  # clockwise from the heading
         self._ahead, self._right = np.cos(angles), np.sin(angles)
 
-    def gaps(self, rays: np.ndarray, offset_m: float) -> dict[tuple[int, str], float]:
-        """Bumper-to-obstacle gaps (m) ahead and behind per lane band; inf where none."""
-        cfg = self.cfg
+    def points(self, rays: np.ndarray) -> np.ndarray:
+        """(n, 2) hit points (ahead, right) in metres from the ego's centre."""
         seen = rays < 1.0
-        dist = rays[seen] * cfg.range_m
-        ahead, right = dist * self._ahead[seen], dist * self._right[seen]
-        # The band of a hit point: lanes counted from the ego lane's centre, which lies
-        # ``offset_m`` to the ego's right (the ego vector's offset is positive to the left).
-        band = np.floor((right - offset_m) / cfg.lane_width_m + 0.5)
+        dist = rays[seen] * self.cfg.range_m
+        return np.stack([dist * self._ahead[seen], dist * self._right[seen]], axis=1)
+
+    def nearest(self, points: np.ndarray, offset_m: float) -> dict[tuple[int, str], np.ndarray]:
+        """Per lane band and side, the hit point nearest along the road (absent: none)."""
+        # Lanes are counted from the ego lane's centre, which lies ``offset_m`` to the
+        # ego's right (the ego vector's offset is positive to the left). A band reaches
+        # ``band_overlap_m`` into its neighbours: far away the rays are a metre apart, and
+        # a vehicle changing lanes may be hit only on its part in the lane it leaves.
+        cfg = self.cfg
+        across = points[:, 1] - offset_m
         out = {}
         for lane in (_LEFT, _OWN, _RIGHT):
-            mine = band == lane
-            front = ahead[mine & (ahead > 0)] - cfg.ego_half_length_m
-            back = -ahead[mine & (ahead <= 0)] - cfg.ego_half_length_m
-            out[lane, "ahead"] = float(max(front.min(), 0.0)) if len(front) else np.inf
-            out[lane, "behind"] = float(max(back.min(), 0.0)) if len(back) else np.inf
+            inside = np.abs(across - lane * cfg.lane_width_m) <= (cfg.lane_width_m / 2
+                                                                  + cfg.band_overlap_m)
+            for side, sign in (("ahead", 1.0), ("behind", -1.0)):
+                mine = points[inside & (sign * points[:, 0] > 0)]
+                if len(mine):
+                    out[lane, side] = mine[np.argmin(np.abs(mine[:, 0]))]
         return out
+
+    def gaps(self, rays: np.ndarray, offset_m: float) -> dict[tuple[int, str], float]:
+        """Bumper-to-obstacle gaps (m) ahead and behind per lane band; inf where none."""
+        found = self.nearest(self.points(rays), offset_m)
+        return {(lane, side): (max(abs(found[lane, side][0]) - self.cfg.ego_half_length_m, 0.0)
+                               if (lane, side) in found else np.inf)
+                for lane in (_LEFT, _OWN, _RIGHT) for side in ("ahead", "behind")}
+
+    def _closing(self, point: np.ndarray, before: np.ndarray) -> float:
+        """How fast (m/s) the obstacle at ``point`` comes nearer along the road: the hit
+        of the frame before nearest to it, within ``match_m`` along and ``match_side_m``
+        across, is taken as the same vehicle, whichever lane band it was in then (a
+        vehicle cutting in keeps its speed). None found: ``unseen_closing_mps``."""
+        cfg = self.cfg
+        delta = before - point
+        near = ((np.abs(delta[:, 0]) <= cfg.match_m) & (np.abs(delta[:, 1]) <= cfg.match_side_m)
+                & (np.sign(before[:, 0]) == np.sign(point[0])))
+        if not near.any():
+            return cfg.unseen_closing_mps
+        was = before[near][np.argmin(np.hypot(delta[near, 0], delta[near, 1]))]
+        return float(np.clip((abs(was[0]) - abs(point[0])) / cfg.decision_s, -20.0, 20.0))
 
     def mask(self, sensor: np.ndarray, ego: np.ndarray) -> np.ndarray:
         """bool (5,) for one observation: ``sensor`` (stack, rays) ÷ range, ``ego`` vector."""
@@ -102,45 +144,49 @@ class SafetyShield:
         speed = float(ego[_SPEED]) * cfg.max_speed_mps
         target = float(ego[_TARGET]) * cfg.max_speed_mps
         offset = float(ego[_OFFSET]) * cfg.lane_width_m / 2
-        now = self.gaps(sensor[-1], offset)
-        before = self.gaps(sensor[-2], offset) if len(sensor) > 1 else now
+        now = self.nearest(self.points(sensor[-1]), offset)
+        # An episode's first frames repeat the first reading: no motion is known yet, so
+        # nothing is matched and every obstacle closes at ``unseen_closing_mps``.
+        moving = len(sensor) > 1 and not np.array_equal(sensor[-1], sensor[-2])
+        before = self.points(sensor[-2]) if moving else np.zeros((0, 2))
 
-        def closing(key) -> float:  # m/s the gap shrinks; 0 where it was not seen twice
-            a, b = before[key], now[key]
-            if not (np.isfinite(a) and np.isfinite(b)):
-                return 0.0
-            return float(np.clip((a - b) / cfg.decision_s, -20.0, 20.0))
+        def gap(key) -> float:
+            return max(abs(now[key][0]) - cfg.ego_half_length_m, 0.0) if key in now else np.inf
 
         def ahead_ok(lane: int, next_target: float) -> bool:
-            gap = now[lane, "ahead"]
-            if not np.isfinite(gap):
+            if (lane, "ahead") not in now:
                 return True
-            lead = max(speed - closing((lane, "ahead")), 0.0)
+            lead = max(speed - self._closing(now[lane, "ahead"], before), 0.0)
             dt = cfg.decision_s
             # The ego's speed after one decision, within its acceleration limits.
             u = float(np.clip(next_target, speed - cfg.brake_mps2 * dt,
                               speed + cfg.accel_mps2 * dt))
-            left = gap - (speed + u) / 2 * dt + lead * dt
+            left = gap((lane, "ahead")) - (speed + u) / 2 * dt + lead * dt
             need = (cfg.margin_m + u * cfg.reaction_s + u * u / (2 * cfg.brake_mps2)
                     - lead * lead / (2 * cfg.other_brake_mps2))
             return left >= max(need, cfg.margin_m)
 
         def behind_ok(lane: int) -> bool:
-            gap = now[lane, "behind"]
-            if not np.isfinite(gap):
+            if (lane, "behind") not in now:
                 return True
-            c = max(closing((lane, "behind")), 0.0)
-            return gap >= (cfg.margin_m + (speed + c) * cfg.rear_headway_s
-                           + c * cfg.reaction_s + c * c / (2 * cfg.yield_mps2))
+            c = max(self._closing(now[lane, "behind"], before), 0.0)
+            return gap((lane, "behind")) >= (cfg.margin_m + (speed + c) * cfg.rear_headway_s
+                                             + c * cfg.reaction_s + c * c / (2 * cfg.yield_mps2))
 
+        # The lanes the ego's body is in: its own, and during a lane change (or off
+        # centre) the one on the side it is off towards.
+        occupied = [_OWN]
+        if abs(offset) > cfg.lane_width_m / 2 - cfg.ego_half_width_m:
+            occupied.append(_LEFT if offset > 0 else _RIGHT)
         step = cfg.speed_step_mps
         safe = np.zeros(len(Action), bool)
         safe[Action.SLOWER] = True
-        safe[Action.IDLE] = ahead_ok(_OWN, target)
-        safe[Action.FASTER] = ahead_ok(_OWN, min(target + step, cfg.max_speed_mps))
+        safe[Action.IDLE] = all(ahead_ok(lane, target) for lane in occupied)
+        faster = min(target + step, cfg.max_speed_mps)
+        safe[Action.FASTER] = all(ahead_ok(lane, faster) for lane in occupied)
         for action, lane in ((Action.LANE_LEFT, _LEFT), (Action.LANE_RIGHT, _RIGHT)):
             safe[action] = (ahead_ok(lane, target) and behind_ok(lane)
-                            and now[lane, "ahead"] > 0 and now[lane, "behind"] > 0)
+                            and gap((lane, "ahead")) > 0 and gap((lane, "behind")) > 0)
         return safe
 
     def masks(self, sensor: np.ndarray, ego: np.ndarray) -> np.ndarray:

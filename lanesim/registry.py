@@ -1,7 +1,8 @@
 """Agents by name, for the CLI and the batch runner.
 
 Specs: ``sumo``, ``keep_lane``, ``random``, ``dqn`` (the bundled checkpoint),
-``dqn:<checkpoint>``, and ``python:<module>:<factory>`` for a user's own policy.
+``dqn_safe`` (the bundled model trained without SUMO's guard, behind its own
+safety layer), ``dqn:<checkpoint>``, and ``python:<module>:<factory>`` for a user's own policy.
 The ``agents`` package is imported only when an agent is made, so ``import
 lanesim`` never needs torch.
 
@@ -26,7 +27,10 @@ AGENTS = {
     "keep_lane": ("agents.baselines:KeepLane", "sumo_keep_lane"),
     "random": ("agents.baselines:RandomPolicy", "agent"),
     "dqn": ("agents.checkpoint:load_policy", "agent"),
+    "dqn_safe": ("agents.checkpoint:load_safe_policy", "agent"),
 }
+#: Agents that are DQN checkpoints (their env needs the checkpoint's observation).
+CHECKPOINT_AGENTS = ("dqn", "dqn_safe")
 
 
 #: The prefix of user-defined policies: ``python:<module>:<factory>``.
@@ -87,11 +91,11 @@ def _user_factory(spec: str, target: str):
 def agent_overrides(spec: str) -> dict:
     """Scenario overrides an agent needs (a DQN: the observation it was trained on)."""
     name, arg = parse_spec(spec)
-    if name != "dqn":
+    if name not in CHECKPOINT_AGENTS:
         return {}
     from agents.checkpoint import policy_overrides
 
-    return policy_overrides(arg)
+    return policy_overrides(arg, bundled=name)
 
 
 def make_agent(spec: str, observation_space=None):
@@ -118,7 +122,7 @@ def make_agent(spec: str, observation_space=None):
         raise LanesimError(f"agent '{spec}'", f"cannot import {err.name}",
                            "install lanesim with its dependencies (torch for dqn)") from None
     factory = getattr(module, factory_name)
-    if name == "dqn":
+    if name in CHECKPOINT_AGENTS:
         return factory(arg, observation_space)
     agent = factory()
     agent.name = spec

@@ -23,19 +23,32 @@ def frame(*cars) -> np.ndarray:
     return SENSOR.read(EGO, nb) if cars else SENSOR.read(EGO)
 
 
-def ego_vector(speed_mps: float) -> np.ndarray:
-    """The env's ego vector: speed and target speed ÷ 36.1 m/s, middle of 3 lanes, centred."""
-    return np.array([speed_mps / 36.1, speed_mps / 36.1, 0.5, 3 / 8, 0.0, 0.0], np.float32)
+def ego_vector(speed_mps: float, left_of_centre_m: float = 0.0) -> np.ndarray:
+    """The env's ego vector: speed and target speed ÷ 36.1 m/s, middle of 3 lanes, lateral
+    offset ÷ half the lane width."""
+    return np.array([speed_mps / 36.1, speed_mps / 36.1, 0.5, 3 / 8,
+                     left_of_centre_m / (LANE_M / 2), 0.0], np.float32)
 
 
-def safe(now, before=None, speed_mps=25.0) -> dict[str, bool]:
-    stack = np.stack([before if before is not None else now, now])
-    mask = SHIELD.mask(stack, ego_vector(speed_mps))
+#: A car three lanes to the left, behind: outside every band the layer looks at.
+#: Added to the frame before, it keeps two frames of standing traffic from being equal
+#: (equal frames mean an episode's first decision, when no motion is known).
+FAR = (-40.0, 3 * LANE_M)
+
+
+def safe(cars, before=None, speed_mps=25.0, left_of_centre_m=0.0, first=False
+         ) -> dict[str, bool]:
+    """The layer's verdict per action: ``cars`` now and ``before`` (default: the same
+    places, i.e. holding their distance) half a second earlier, as (ahead_m, left_m)."""
+    now = frame(*cars)
+    earlier = now if first else frame(*(cars if before is None else before), FAR)
+    assert first or not np.array_equal(earlier, now)  # FAR is seen, not hidden
+    mask = SHIELD.mask(np.stack([earlier, now]), ego_vector(speed_mps, left_of_centre_m))
     return {a.name: bool(mask[a]) for a in Action}
 
 
 def test_open_road_every_action_is_safe():
-    assert all(safe(frame()).values())
+    assert all(safe([]).values())
 
 
 def test_gaps_per_lane_from_the_rays():
@@ -49,32 +62,57 @@ def test_gaps_per_lane_from_the_rays():
 
 def test_close_leader_at_the_same_speed_leaves_only_braking():
     # 10 m bumper gap at 25 m/s: far under the 4 m + 12.5 m + braking-difference need.
-    got = safe(frame((15.0, 0.0)))
+    got = safe([(15.0, 0.0)])
     assert got["SLOWER"] and not got["IDLE"] and not got["FASTER"]
 
 
 def test_far_leader_at_the_same_speed_is_safe():
-    got = safe(frame((80.0, 0.0)))
+    got = safe([(80.0, 0.0)])
     assert got["IDLE"] and got["FASTER"]
 
 
 def test_a_closing_leader_needs_more_room_than_a_steady_one():
     # 40 m gap: enough at equal speeds; closing at 10 m/s (gap 45 → 40 in 0.5 s) it is not.
-    assert safe(frame((45.0, 0.0)), before=frame((45.0, 0.0)))["IDLE"]
-    assert not safe(frame((45.0, 0.0)), before=frame((50.0, 0.0)))["IDLE"]
+    assert safe([(45.0, 0.0)], before=[(45.0, 0.0)])["IDLE"]
+    assert not safe([(45.0, 0.0)], before=[(50.0, 0.0)])["IDLE"]
+
+
+def test_a_car_cutting_in_keeps_the_speed_it_had_in_its_lane():
+    # Half a second ago 40 m ahead, straddling the lane line on the left; now 35 m ahead
+    # in the ego's lane: matched by position, it closes at 10 m/s (a steady car would
+    # be safe there).
+    cut_in = safe([(35.0, 0.5)], before=[(40.0, 1.5)])
+    steady = safe([(35.0, 0.5)], before=[(35.0, 1.5)])
+    assert steady["IDLE"] and not cut_in["IDLE"] and cut_in["SLOWER"]
+
+
+def test_an_obstacle_not_seen_before_is_taken_to_close():
+    # 40 m ahead: safe when it was there before at the same place; out of nowhere it is
+    # assumed to close at unseen_closing_mps (10 m/s), and that is not safe.
+    assert safe([(45.0, 0.0)], before=[(45.0, 0.0)])["IDLE"]
+    assert not safe([(45.0, 0.0)], before=[])["IDLE"]
+
+
+def test_half_in_the_next_lane_both_lanes_must_be_clear_ahead():
+    # A car 12 m ahead on the left lane's centre line. Centred in its lane the ego may go
+    # on; 1 m left of its lane's centre (a lane change under way) its body reaches into
+    # the left lane, whose centre is then 2.5 m to its left, so it must brake.
+    assert safe([(12.0, LANE_M)])["IDLE"]
+    off = safe([(12.0, LANE_M - 1.0)], left_of_centre_m=1.0)
+    assert not off["IDLE"] and not off["FASTER"] and off["SLOWER"]
 
 
 def test_no_lane_change_into_a_car_alongside():
-    got = safe(frame((0.0, LANE_M)))  # a car right beside, in the left lane
+    got = safe([(0.0, LANE_M)])  # a car right beside, in the left lane
     assert not got["LANE_LEFT"] and got["LANE_RIGHT"] and got["IDLE"]
 
 
 def test_lane_change_waits_for_a_fast_car_behind():
     # 30 m behind in the right lane: fine at equal speeds, not when it closes at 10 m/s.
-    assert safe(frame((-35.0, -LANE_M)))["LANE_RIGHT"]
-    assert not safe(frame((-35.0, -LANE_M)), before=frame((-40.0, -LANE_M)))["LANE_RIGHT"]
+    assert safe([(-35.0, -LANE_M)])["LANE_RIGHT"]
+    assert not safe([(-35.0, -LANE_M)], before=[(-40.0, -LANE_M)])["LANE_RIGHT"]
     # A car 8 m behind is too close even at equal speeds (rear time gap 0.5 s × 25 m/s).
-    assert not safe(frame((-13.0, -LANE_M)))["LANE_RIGHT"]
+    assert not safe([(-13.0, -LANE_M)])["LANE_RIGHT"]
 
 
 def test_shielded_keeps_the_env_mask_and_falls_back_to_braking():
@@ -135,3 +173,18 @@ def test_the_layer_needs_the_sensor():
 
     with pytest.raises(LanesimError, match="shield = True is not allowed"):
         DQNConfig(obs="kinematics", shield=True)
+
+
+def test_a_car_alongside_is_not_taken_for_the_leader_of_the_frame_before():
+    # Leader 15 m ahead (gap 10 m) at the same speed, and a car alongside in the right
+    # lane, both in both frames: the leader is matched to itself (closing 0), not to the
+    # nearer car alongside (which would read as a leader pulling away at 20 m/s).
+    got = safe([(15.0, 0.0), (0.0, -LANE_M)])
+    assert not got["IDLE"] and not got["FASTER"]
+
+
+def test_at_the_first_decision_every_obstacle_is_taken_to_close():
+    # Repeated frames (the episode's first decision): the car 30 m behind in the right
+    # lane may be fast, so no lane change there yet; with motion known it is fine.
+    assert safe([(-35.0, -LANE_M)])["LANE_RIGHT"]
+    assert not safe([(-35.0, -LANE_M)], first=True)["LANE_RIGHT"]
