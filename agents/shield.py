@@ -11,8 +11,9 @@ safe actions drive fastest.
 
 From the rays' hit points (ego frame: ahead, right) the layer finds, in the
 ego's lane and in each neighbouring lane, the nearest obstacle ahead and behind
-and, from the same vehicle's hit points in the frame before (matched by
-position, whichever lane it was in), how fast each gap closes; an obstacle not
+and, from the frame before, how fast each gap closes: the larger of two
+estimates, the same vehicle's hit points matched by position (whichever lane
+it was in) and the band's nearest gap then and now; an obstacle not
 seen before (and every obstacle at an episode's first decision, when the frames
 repeat) is assumed to close at ``unseen_closing_mps``. Then, with the
 ego's speed *v* and the next target speed *u* of an action:
@@ -24,6 +25,8 @@ ego's speed *v* and the next target speed *u* of an action:
   if it brakes. SLOWER is always allowed (braking never shortens the gap ahead).
   While the ego's body reaches into a neighbouring lane (a lane change under
   way) IDLE and FASTER must be safe in both lanes.
+* **ahead in the target lane** (lane changes): also at least ``margin_m +
+  v·front_headway_s``, however fast that vehicle goes.
 * **behind** (lane changes): a vehicle behind in the target lane, closing at
   *c*, must keep ``rear_headway_s`` at its speed and must not have to brake
   harder than ``yield_mps2`` to keep ``margin_m``:
@@ -73,6 +76,8 @@ class ShieldConfig:
                                    "the target lane, at its speed")
     band_overlap_m: float = option(0.4, min=0.0, max=1.0, doc="how far a lane's band "
                                    "reaches into its neighbours")
+    front_headway_s: float = option(0.5, min=0.0, doc="time gap (at the ego's speed) a "
+                                    "lane change leaves to the vehicle ahead in the target lane")
     ego_half_width_m: float = option(0.9, min=0.3, doc="the ego's centre to its sides")
     match_m: float = option(12.0, min=0.5, doc="how far along the road an obstacle may have "
                             "moved between two frames and still be taken for the same")
@@ -149,14 +154,25 @@ class SafetyShield:
         # nothing is matched and every obstacle closes at ``unseen_closing_mps``.
         moving = len(sensor) > 1 and not np.array_equal(sensor[-1], sensor[-2])
         before = self.points(sensor[-2]) if moving else np.zeros((0, 2))
+        banded = self.nearest(before, offset)
 
         def gap(key) -> float:
             return max(abs(now[key][0]) - cfg.ego_half_length_m, 0.0) if key in now else np.inf
 
+        def closing(key) -> float:
+            # Two estimates, the larger kept: the same vehicle matched by position, and
+            # the band's nearest gap then and now (wrong when a vehicle leaves or enters
+            # the band, but never blind to a gap that shrinks).
+            matched = self._closing(now[key], before)
+            if key in banded:
+                by_band = (abs(banded[key][0]) - abs(now[key][0])) / cfg.decision_s
+                matched = max(matched, float(np.clip(by_band, -20.0, 20.0)))
+            return matched
+
         def ahead_ok(lane: int, next_target: float) -> bool:
             if (lane, "ahead") not in now:
                 return True
-            lead = max(speed - self._closing(now[lane, "ahead"], before), 0.0)
+            lead = max(speed - closing((lane, "ahead")), 0.0)
             dt = cfg.decision_s
             # The ego's speed after one decision, within its acceleration limits.
             u = float(np.clip(next_target, speed - cfg.brake_mps2 * dt,
@@ -169,7 +185,7 @@ class SafetyShield:
         def behind_ok(lane: int) -> bool:
             if (lane, "behind") not in now:
                 return True
-            c = max(self._closing(now[lane, "behind"], before), 0.0)
+            c = max(closing((lane, "behind")), 0.0)
             return gap((lane, "behind")) >= (cfg.margin_m + (speed + c) * cfg.rear_headway_s
                                              + c * cfg.reaction_s + c * c / (2 * cfg.yield_mps2))
 
@@ -185,8 +201,8 @@ class SafetyShield:
         faster = min(target + step, cfg.max_speed_mps)
         safe[Action.FASTER] = all(ahead_ok(lane, faster) for lane in occupied)
         for action, lane in ((Action.LANE_LEFT, _LEFT), (Action.LANE_RIGHT, _RIGHT)):
-            safe[action] = (ahead_ok(lane, target) and behind_ok(lane)
-                            and gap((lane, "ahead")) > 0 and gap((lane, "behind")) > 0)
+            safe[action] = (ahead_ok(lane, target) and behind_ok(lane) and gap((lane, "ahead"))
+                            >= cfg.margin_m + speed * cfg.front_headway_s)
         return safe
 
     def masks(self, sensor: np.ndarray, ego: np.ndarray) -> np.ndarray:

@@ -188,3 +188,10 @@ def test_at_the_first_decision_every_obstacle_is_taken_to_close():
     # lane may be fast, so no lane change there yet; with motion known it is fine.
     assert safe([(-35.0, -LANE_M)])["LANE_RIGHT"]
     assert not safe([(-35.0, -LANE_M)], first=True)["LANE_RIGHT"]
+
+
+def test_no_lane_change_right_behind_a_car_however_fast_it_pulls_away():
+    # 10 m ahead in the left lane (gap 5 m) and pulling away at 10 m/s: no braking would
+    # be needed, but a lane change must leave margin + 0.5 s × 25 m/s = 16.5 m ahead.
+    assert not safe([(10.0, LANE_M)], before=[(5.0, LANE_M)])["LANE_LEFT"]
+    assert safe([(25.0, LANE_M)], before=[(20.0, LANE_M)])["LANE_LEFT"]
