@@ -18,9 +18,10 @@ imports its replay buffer):
 3. :class:`Learner` — Double DQN with a target network, Huber loss, gradient
    clipping; also used by the distributed trainer, so the update exists once.
 4. :func:`train` — the loop: :func:`make_env` thunks for the vector env, a
-   :class:`Collector` stepping it ε-greedily into the replay memory, Observing
-   (random actions fill the memory) → Training (ε-greedy, linear ε schedule) →
-   Testing (greedy episodes) → Finished, with a progress bar.
+   :class:`Collector` stepping it ε-greedily (with ``shield``, only among the
+   actions the safety layer of :mod:`agents.shield` allows) into the replay memory;
+   Observing (random actions fill the memory) → Training (ε-greedy, linear ε
+   schedule) → Testing (greedy episodes) → Finished, with a progress bar.
 
 Elsewhere: :mod:`agents.replay` — the replay memory (each frame stored once,
 stacks rebuilt when sampling; time limits bootstrap, crashes do not);
