@@ -43,3 +43,23 @@ def test_dqn_checkpoint_in_a_batch(tmp_path, run_cli):
     result = run_cli("batch", missing, "--out", tmp_path / "out2")
     assert result.status == 2 and "agents[0]" in result.error_line()
     assert not (tmp_path / "out2").exists()
+
+
+def test_the_bundled_safe_model_drives_behind_its_layer_without_sumos_guard(run_cli, tmp_path):
+    """``dqn_safe`` by name: the sensor observation it was trained on, its safety
+    layer from the checkpoint, and SUMO's guard off as the scenario says."""
+    from agents.checkpoint import SAFE_CHECKPOINT, load_checkpoint
+    from lanesim.registry import agent_overrides, make_agent
+
+    state = load_checkpoint(SAFE_CHECKPOINT)
+    assert state["config"]["safety"] == "none" and state["config"]["shield"] is True
+    assert agent_overrides("dqn_safe")["observation"]["sensor"] is True
+    out = tmp_path / "out"
+    result = run_cli("--quiet", "eval", "highway3/dense", "--agent", "dqn_safe", "--safety",
+                     "none", "--episodes", "1", "--seed", "100", "--out", out)
+    assert result.status == 0, result.err
+    rows = read_rows(out)
+    assert rows["agent"].tolist() == ["dqn_safe"] and rows["safety"].tolist() == ["none"]
+    assert rows["reason"].tolist() != ["error"]
+    policy = make_agent("dqn_safe", None)
+    assert policy.name == "dqn_safe" and policy.shield is not None
