@@ -48,10 +48,15 @@ def main() -> None:
     parser.add_argument("--steps", type=int, help="steps (default: the model's)")
     parser.add_argument("--base", type=Path, default=BUNDLED_CHECKPOINT,
                         help="--model safe: the guarded weights it starts from")
+    parser.add_argument("--seed", type=int, help="training seed (default: the model's, 7); "
+                        "another seed trains a variant without replacing the bundled file")
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args()
     cfg, out, bundled = MODELS[args.model]
-    cfg = dataclasses.replace(cfg, total_steps=args.steps or cfg.total_steps)
+    cfg = dataclasses.replace(cfg, total_steps=args.steps or cfg.total_steps,
+                              seed=cfg.seed if args.seed is None else args.seed)
+    if cfg.seed != MODELS[args.model][0].seed:
+        bundled = None  # a training-seed variant (README): the bundled file stays
     started = time.perf_counter()
     init_from = None
     if args.model == "safe" and not args.resume:
@@ -62,10 +67,13 @@ def main() -> None:
             shutil.copyfile(base_ckpt, args.base)
         init_from = str(args.base)
     ckpt = train(cfg, args.out or out, resume=args.resume, init_from=init_from, quiet=True)
+    minutes = (time.perf_counter() - started) / 60
+    if bundled is None:
+        print(f"checkpoint: {ckpt}, {minutes:.0f} min")
+        return
     bundled.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(ckpt, bundled)
     size_mb = bundled.stat().st_size / 1e6
-    minutes = (time.perf_counter() - started) / 60
     print(f"bundled checkpoint: {bundled} ({size_mb:.1f} MB), {minutes:.0f} min")
 
 
