@@ -369,11 +369,11 @@ def start_run(cfg: DQNConfig, out: Path, observation_space: gym.spaces.Dict, n_a
     whose weights start from another checkpoint (transfer learning)."""
     torch.set_num_threads(learner_threads(cfg))
     signature = space_signature(observation_space)
+    random.seed(cfg.seed)
+    torch.manual_seed(cfg.seed)  # before the networks are made: their first weights
     run = Run(cfg, Learner(cfg, signature, n_actions), signature, n_actions,
               np.random.default_rng(cfg.seed), observe_until=cfg.learning_starts,
               ckpt_path=out / CHECKPOINT_NAME)
-    random.seed(cfg.seed)
-    torch.manual_seed(cfg.seed)
     restore(run, observation_space, resume, init_from, log)
     return run
 

@@ -191,3 +191,16 @@ def test_two_env_processes_train_while_the_learner_updates(tmp_path, tiny_scenar
 
     log = pd.read_csv(tmp_path / "training.csv")
     assert set(log["actor"]) == {0, 1}
+
+
+def test_the_same_config_and_seed_train_the_same_weights(tmp_path, tiny_scenario):
+    """Seeded before the networks are made: two runs of one config are identical, and
+    another seed gives other weights."""
+    cfg = config(tiny_scenario, "sensor", steps=120)
+    runs = [load_checkpoint(train(c, tmp_path / name, quiet=True, log=lambda *_: None))
+            for name, c in (("a", cfg), ("b", cfg),
+                            ("c", dataclasses.replace(cfg, seed=4)))]
+    a, b, c = (r["online"] for r in runs)
+    assert runs[0]["updates"] > 0
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
