@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from agents.dqn_config import DQNConfig
+from agents.shield import SafetyShield, ShieldConfig, shield_config_for, shielded
 from lanesim.atomic import atomic_path
 from lanesim.errors import LanesimError
 
@@ -52,12 +53,17 @@ def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
     return {k: [list(s.shape), str(s.dtype)] for k, s in space.spaces.items()}
 
 
-def image_view(cfg) -> dict[str, float]:
-    """The ground the image of ``cfg``'s training env covers, in metres (0s resolved)."""
+def training_scenario(cfg):
+    """The scenario ``cfg``'s run trains in: its file with the config's env settings."""
     from agents.dqn import scenario_overrides
     from lanesim.scenario import load_scenario
 
-    obs = load_scenario(cfg.scenario, scenario_overrides(cfg)).observation
+    return load_scenario(cfg.scenario, scenario_overrides(cfg))
+
+
+def image_view(cfg) -> dict[str, float]:
+    """The ground the image of ``cfg``'s training env covers, in metres (0s resolved)."""
+    obs = training_scenario(cfg).observation
     across_m, along_m = obs.image_ground_m
     return {"image_across_m": across_m, "image_along_m": along_m,
             "image_ahead_fraction": obs.image_ahead_fraction}
@@ -65,12 +71,7 @@ def image_view(cfg) -> dict[str, float]:
 
 def shield_settings(cfg) -> dict[str, float]:
     """The safety layer's settings for ``cfg``'s training scenario (:mod:`agents.shield`)."""
-    from agents.dqn import scenario_overrides
-    from agents.shield import shield_config_for
-    from lanesim.scenario import load_scenario
-
-    return dataclasses.asdict(shield_config_for(load_scenario(cfg.scenario,
-                                                              scenario_overrides(cfg))))
+    return dataclasses.asdict(shield_config_for(training_scenario(cfg)))
 
 
 def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episode: int,
@@ -163,13 +164,12 @@ class DQNPolicy:
 
         self.name = name
         self.signature = state["observation_signature"]
-        self.net = make_network(checkpoint_config(state), self.signature, state["n_actions"])
+        self.n_actions = int(state["n_actions"])
+        self.net = make_network(checkpoint_config(state), self.signature, self.n_actions)
         self.net.load_state_dict(state["online"])
         self.net.eval()
         self.shield = None
         if "shield" in state:  # trained behind its safety layer: it drives behind it
-            from agents.shield import SafetyShield, ShieldConfig
-
             self.shield = SafetyShield(ShieldConfig(**state["shield"]))
 
     def reset(self, seed: int | None = None) -> None:
@@ -181,9 +181,7 @@ class DQNPolicy:
         batch = {k: obs[k][None] for k in self.signature}
         mask = (info or {}).get("action_mask")
         if self.shield is not None:
-            from agents.shield import shielded
-
-            allowed = np.ones(5, bool) if mask is None else mask
+            allowed = np.ones(self.n_actions, bool) if mask is None else mask
             mask = shielded(allowed, self.shield.mask(obs["sensor"], obs["ego"]))
         return int(greedy_actions(self.net, batch, None if mask is None else mask[None])[0])
 

@@ -125,9 +125,14 @@ class SafetyShield:
     def gaps(self, rays: np.ndarray, offset_m: float) -> dict[tuple[int, str], float]:
         """Bumper-to-obstacle gaps (m) ahead and behind per lane band; inf where none."""
         found = self.nearest(self.points(rays), offset_m)
-        return {(lane, side): (max(abs(found[lane, side][0]) - self.cfg.ego_half_length_m, 0.0)
-                               if (lane, side) in found else np.inf)
+        return {(lane, side): self._gap(found, (lane, side))
                 for lane in (_LEFT, _OWN, _RIGHT) for side in ("ahead", "behind")}
+
+    def _gap(self, found: dict, key: tuple[int, str]) -> float:
+        """The ego's bumper to the hit point of ``key`` in ``found``; inf where none."""
+        if key not in found:
+            return np.inf
+        return max(abs(float(found[key][0])) - self.cfg.ego_half_length_m, 0.0)
 
     def _closing(self, point: np.ndarray, before: np.ndarray) -> float:
         """How fast (m/s) the obstacle at ``point`` comes nearer along the road: the hit
@@ -157,7 +162,7 @@ class SafetyShield:
         banded = self.nearest(before, offset)
 
         def gap(key) -> float:
-            return max(abs(now[key][0]) - cfg.ego_half_length_m, 0.0) if key in now else np.inf
+            return self._gap(now, key)
 
         def closing(key) -> float:
             # Two estimates, the larger kept: the same vehicle matched by position, and
