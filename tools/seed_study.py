@@ -1,64 +1,133 @@
-"""The seed study: image-only vs sensor-only vs both, for the same step budget.
+"""The seed study: what the DQN should look at — image, sensor or both, and which image.
 
-Trains one DQN per input kind on highway3/dense (safety `sumo`, compact
-network, the same seed and hyperparameters as the bundled model except the
-budget), then evaluates each greedily on held-out seeds and prints mean speed
-(with a 95 % t-interval), lane changes per km and collisions. Runs go to
-``runs/seed_study/<obs>``. Run:
-``.venv/bin/python tools/seed_study.py [--steps 50000] [--episodes 12]``.
+Five input arms, each trained with 3 training seeds (7, 8, 9) on highway3/dense
+with SUMO's guard on (safety ``sumo``) and the bundled guarded model's
+hyperparameters (``tools/train_bundled.py``) except the step budget:
+
+- ``sensor``: 4 × 360 rays + ego;
+- ``image``: 4 × 80×80 images of the full 100 m × 100 m frame, ego centred + ego;
+- ``image_road``: 4 × 80×80 images of 30 m across × 120 m along the road, 70 % of
+  it ahead (``tools/scenarios/highway3_dense_roadview.toml``) + ego;
+- ``both`` / ``both_road``: the image arm's view plus the sensor + ego.
+
+Every model is then driven greedily on 40 held-out seeds (100–139, never used in
+training) next to ``sumo`` and ``keep_lane`` on the same seeds
+(``tools/specs/seed_study.toml``, one ``lanesim batch``), and the table gives, per
+arm, each training seed's paired speed ratio to ``sumo`` and the arm's mean with
+the spread over its training seeds. Runs go to ``runs/seed_study/<arm>_seed<N>``
+(a finished one is kept, a half-finished one resumed). Run:
+``.venv/bin/python -m tools.seed_study [--train-only | --table-only]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
-import math
-import statistics
+import re
+import time
 from pathlib import Path
 
-from agents.checkpoint import load_policy
-from agents.dqn import scenario_overrides, train
-from lanesim.env import HighwayEnv
-from lanesim.runner import run_episode
-from tools.train_bundled import CONFIG
+from agents.dqn import train
+from lanesim import config
+from lanesim.batch.run import run_batch
+from lanesim.batch.spec import resolve
+from lanesim.report.stats import mean_interval
+from tools.train_bundled import GUARDED
 
-#: two-sided 95 % Student t quantiles for n − 1 degrees of freedom (n ≤ 31)
-T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-       2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-       2.060, 2.056, 2.052, 2.048, 2.045, 2.042]
+SPEC = Path("tools/specs/seed_study.toml")
+ROAD_VIEW = "tools/scenarios/highway3_dense_roadview.toml"
+#: arm → (observation parts, the scenario it trains in: where the image view is set)
+ARMS = {"sensor": ("sensor", GUARDED.scenario), "image": ("image", GUARDED.scenario),
+        "image_road": ("image", ROAD_VIEW), "both": ("both", GUARDED.scenario),
+        "both_road": ("both", ROAD_VIEW)}
+STEPS = 50_000
+RUN = re.compile(r"dqn:runs/seed_study/(?P<arm>\w+?)_seed(?P<seed>\d+)/checkpoint\.pt$")
+
+
+def study_runs(spec_agents: list[str]) -> list[tuple[str, int, Path]]:
+    """(arm, training seed, folder) of every DQN the spec evaluates, in spec order."""
+    runs = []
+    for agent in spec_agents:
+        if not agent.startswith("dqn:"):
+            continue
+        match = RUN.match(agent)
+        if match is None or match["arm"] not in ARMS:
+            raise SystemExit(f"{SPEC}: agent {agent!r} is not runs/seed_study/<arm>_seed<N>"
+                             f"/checkpoint.pt with an arm of {', '.join(ARMS)}")
+        folder = Path(agent.removeprefix("dqn:")).parent
+        runs.append((match["arm"], int(match["seed"]), folder))
+    return runs
+
+
+def train_missing(runs: list[tuple[str, int, Path]], steps: int) -> None:
+    """Train every run without a finished checkpoint; resume a half-finished one."""
+    for arm, seed, folder in sorted(runs, key=lambda r: (r[1], list(ARMS).index(r[0]))):
+        if (folder / "done").exists():
+            continue
+        obs, scenario = ARMS[arm]
+        cfg = dataclasses.replace(GUARDED, obs=obs, scenario=scenario, seed=seed,
+                                  total_steps=steps, test_episodes=0)
+        started = time.perf_counter()
+        train(cfg, folder, resume=(folder / "checkpoint.pt").exists(), quiet=True,
+              log=lambda *_: None)
+        minutes = (time.perf_counter() - started) / 60
+        (folder / "done").write_text(f"{steps} steps, {minutes:.1f} min\n")
+        print(f"trained {folder} ({steps} steps, {minutes:.1f} min)", flush=True)
+
+
+def table(paired_csv: Path, runs: list[tuple[str, int, Path]]) -> str:
+    """The arm table from the batch's paired.csv (the guarded scenario)."""
+    rows = {r["agent"]: r for r in csv.DictReader(paired_csv.open())}
+    keep = rows.get("keep_lane")
+    lines = [f"{'arm':11s} {'seed':>4s} {'ratio to sumo':>14s} {'paired 95 % CI':>16s} "
+             f"{'collision episodes':>18s}"]
+    for arm in ARMS:
+        ratios = []
+        for run_arm, seed, folder in runs:
+            row = rows.get(f"dqn:{folder / 'checkpoint.pt'}")
+            if run_arm != arm or row is None:
+                continue
+            ratio = float(row["avg_speed_kmh_ratio_mean"])
+            ratios.append(ratio)
+            lines.append(f"{arm:11s} {seed:4d} {ratio:14.3f} "
+                         f"{float(row['avg_speed_kmh_ratio_ci95_low']):8.3f}–"
+                         f"{float(row['avg_speed_kmh_ratio_ci95_high']):.3f} "
+                         f"{row['collision_episodes']:>11s}/{row['episodes']}")
+        if len(ratios) > 1:
+            mean, low, high = mean_interval(ratios)
+            lines.append(f"{arm:11s} {'mean':>4s} {mean:14.3f} {low:8.3f}–{high:.3f} "
+                         f"  (t over the training seeds; range {min(ratios):.3f}–"
+                         f"{max(ratios):.3f})")
+    if keep is not None:
+        lines.append(f"{'keep_lane':11s} {'':4s} {float(keep['avg_speed_kmh_ratio_mean']):14.3f}"
+                     f" {float(keep['avg_speed_kmh_ratio_ci95_low']):8.3f}–"
+                     f"{float(keep['avg_speed_kmh_ratio_ci95_high']):.3f}")
+    return "\n".join(lines)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=50_000)
-    parser.add_argument("--episodes", type=int, default=12)
-    parser.add_argument("--first-seed", type=int, default=100, help="held-out seeds start here")
-    parser.add_argument("--out", type=Path, default=Path("runs/seed_study"))
-    parser.add_argument("--eval-only", action="store_true")
+    parser.add_argument("--steps", type=int, default=STEPS,
+                        help=f"training steps per model (default {STEPS:,})")
+    parser.add_argument("--workers", type=int, help="batch worker processes (default: cores)")
+    only = parser.add_mutually_exclusive_group()
+    only.add_argument("--train-only", action="store_true")
+    only.add_argument("--table-only", action="store_true", help="print the table of a "
+                      "finished batch")
     args = parser.parse_args()
-    results = []
-    for obs in ("image", "sensor", "both"):
-        cfg = dataclasses.replace(CONFIG, obs=obs, total_steps=args.steps, test_episodes=0)
-        folder = args.out / obs
-        if not args.eval_only:
-            train(cfg, folder, quiet=True, log=lambda *_: None)
-        env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))
-        try:
-            policy = load_policy(str(folder / "checkpoint.pt"), env.observation_space)
-            rows = [run_episode(env, policy, args.first_seed + k, 0)
-                    for k in range(args.episodes)]
-        finally:
-            env.close()
-        speeds = [r["avg_speed_kmh"] for r in rows]
-        half = T95[len(speeds) - 2] * statistics.stdev(speeds) / math.sqrt(len(speeds))
-        results.append((obs, statistics.mean(speeds), half,
-                        statistics.mean(r["lane_changes_per_km"] for r in rows),
-                        sum(r["collisions"] for r in rows)))
-    print(f"highway3/dense, {args.steps} training steps each, {args.episodes} held-out "
-          f"episodes (seeds {args.first_seed}..{args.first_seed + args.episodes - 1})")
-    print(f"{'input':7s} {'mean km/h':>10s} {'95 % CI':>9s} {'LC/km':>6s} {'collisions':>10s}")
-    for obs, mean, half, lc, coll in results:
-        print(f"{obs:7s} {mean:10.1f} {'±' + format(half, '.1f'):>9s} {lc:6.2f} {coll:10d}")
+    runs = study_runs(list(config.read_toml(SPEC)["agents"]))
+    if not args.table_only:
+        train_missing(runs, args.steps)
+        if args.train_only:
+            return
+    spec = resolve(SPEC)  # after training: it reads the checkpoints
+    if not args.table_only:
+        run_batch(spec, workers=args.workers, progress=False)
+    seeds = f"{spec.seeds[0]}–{spec.seeds[-1]}"
+    print(f"highway3/dense (safety sumo), {len(spec.seeds)} held-out seeds ({seeds}), "
+          f"paired with sumo on each")
+    print(table(spec.out / "paired.csv", runs))
 
 
 if __name__ == "__main__":
