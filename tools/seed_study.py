@@ -42,6 +42,12 @@ ARMS = {"sensor": ("sensor", GUARDED.scenario), "image": ("image", GUARDED.scena
         "image_road": ("image", ROAD_VIEW), "both": ("both", GUARDED.scenario),
         "both_road": ("both", ROAD_VIEW)}
 STEPS = 50_000
+#: arm differences the table gives, each paired by training seed (the pooled row
+#: pairs both image kinds with their road view)
+CONTRASTS = ((("image_road",), ("image",)), (("both_road",), ("both",)),
+             (("image_road", "both_road"), ("image", "both")), (("image",), ("sensor",)),
+             (("both",), ("sensor",)), (("both",), ("image",)), (("image_road",), ("sensor",)),
+             (("both_road",), ("sensor",)), (("both_road",), ("image_road",)))
 RUN = re.compile(r"dqn:runs/seed_study/(?P<arm>\w+?)_seed(?P<seed>\d+)/checkpoint\.pt$")
 
 
@@ -79,30 +85,40 @@ def train_missing(runs: list[tuple[str, int, Path]], steps: int) -> None:
 def table(paired_csv: Path, runs: list[tuple[str, int, Path]]) -> str:
     """The arm table from the batch's paired.csv (the guarded scenario)."""
     rows = {r["agent"]: r for r in csv.DictReader(paired_csv.open())}
-    keep = rows.get("keep_lane")
+    found = {(arm, seed): rows[f"dqn:{folder / 'checkpoint.pt'}"] for arm, seed, folder in runs
+             if f"dqn:{folder / 'checkpoint.pt'}" in rows}
+    ratio = {run: float(row["avg_speed_kmh_ratio_mean"]) for run, row in found.items()}
     lines = [f"{'arm':11s} {'seed':>4s} {'ratio to sumo':>14s} {'paired 95 % CI':>16s} "
              f"{'collision episodes':>18s}"]
     for arm in ARMS:
-        ratios = []
-        for run_arm, seed, folder in runs:
-            row = rows.get(f"dqn:{folder / 'checkpoint.pt'}")
-            if run_arm != arm or row is None:
-                continue
-            ratio = float(row["avg_speed_kmh_ratio_mean"])
-            ratios.append(ratio)
-            lines.append(f"{arm:11s} {seed:4d} {ratio:14.3f} "
+        seeds = sorted(seed for run_arm, seed in found if run_arm == arm)
+        for seed in seeds:
+            row = found[(arm, seed)]
+            lines.append(f"{arm:11s} {seed:4d} {ratio[(arm, seed)]:14.3f} "
                          f"{float(row['avg_speed_kmh_ratio_ci95_low']):8.3f}–"
                          f"{float(row['avg_speed_kmh_ratio_ci95_high']):.3f} "
                          f"{row['collision_episodes']:>11s}/{row['episodes']}")
-        if len(ratios) > 1:
-            mean, low, high = mean_interval(ratios)
+        if len(seeds) > 1:
+            values = [ratio[(arm, seed)] for seed in seeds]
+            mean, low, high = mean_interval(values)
             lines.append(f"{arm:11s} {'mean':>4s} {mean:14.3f} {low:8.3f}–{high:.3f} "
-                         f"  (t over the training seeds; range {min(ratios):.3f}–"
-                         f"{max(ratios):.3f})")
+                         f"  (t over the training seeds; range {min(values):.3f}–"
+                         f"{max(values):.3f})")
+    keep = rows.get("keep_lane")
     if keep is not None:
         lines.append(f"{'keep_lane':11s} {'':4s} {float(keep['avg_speed_kmh_ratio_mean']):14.3f}"
                      f" {float(keep['avg_speed_kmh_ratio_ci95_low']):8.3f}–"
                      f"{float(keep['avg_speed_kmh_ratio_ci95_high']):.3f}")
+    lines += ["", f"{'difference of speed ratios (paired by training seed)':54s} {'pairs':>5s} "
+              f"{'mean':>7s} {'95 % CI':>17s}"]
+    for first, second in CONTRASTS:
+        diffs = [ratio[(a, seed)] - ratio[(b, seed)] for a, b in zip(first, second, strict=True)
+                 for arm, seed in sorted(found) if arm == a and (b, seed) in ratio]
+        if len(diffs) < 2:
+            continue
+        mean, low, high = mean_interval(diffs)
+        name = f"{' + '.join(first)} − {' + '.join(second)}"
+        lines.append(f"{name:54s} {len(diffs):5d} {mean:+7.3f} {low:+8.3f} … {high:+.3f}")
     return "\n".join(lines)
 
 

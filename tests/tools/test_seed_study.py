@@ -61,3 +61,24 @@ def test_table_gives_each_seed_and_the_arm_mean_with_its_t_interval(tmp_path):
     assert "range 1.010–1.060" in mean_line
     assert "1/40" in text and "0.900" in text
     assert "image" not in text  # an arm without models gets no rows
+
+
+def test_table_gives_arm_differences_paired_by_training_seed(tmp_path):
+    arms = {"image": (1.00, 1.02, 1.01), "image_road": (1.03, 1.04, 1.06)}
+    runs = [(arm, seed, Path(f"runs/seed_study/{arm}_seed{seed}")) for arm in arms
+            for seed in (7, 8, 9)]
+    head = ("agent,episodes,collision_episodes,avg_speed_kmh_ratio_mean,"
+            "avg_speed_kmh_ratio_ci95_low,avg_speed_kmh_ratio_ci95_high\n")
+    lines = [f"dqn:runs/seed_study/{arm}_seed{seed}/checkpoint.pt,40,0,{r},{r},{r}\n"
+             for arm, values in arms.items() for seed, r in zip((7, 8, 9), values, strict=True)]
+    paired = tmp_path / "paired.csv"
+    paired.write_text(head + "".join(lines))
+    text = table(paired, runs)
+    # per seed 0.03, 0.02, 0.05: mean 0.0333, sd √(((−0.0033)² + 0.0133² + 0.0167²)/2)
+    diffs = [0.03, 0.02, 0.05]
+    mean = sum(diffs) / 3
+    sd = math.sqrt(sum((d - mean) ** 2 for d in diffs) / 2)
+    half = T2 * sd / math.sqrt(3)
+    line = next(line for line in text.splitlines() if line.startswith("image_road − image "))
+    assert f"{3:5d} {mean:+7.3f} {mean - half:+8.3f} … {mean + half:+.3f}" in line
+    assert "sensor" not in text  # contrasts with an arm without models are left out
