@@ -13,8 +13,15 @@ criterion passes when its point estimate is inside the tolerance; its paired
 when it is wider than the tolerance (unless it lies wholly beyond it). Per-episode
 rows go to ``runs/fidelity/<scenario>-<config>.csv`` (``--rescore`` prints the
 tables from them again); the exit status is 0 when every criterion of every
-candidate passes. Run:
-``.venv/bin/python tools/fidelity.py [--scenario highway3/dense] [--seeds 40]
+candidate passes.
+
+``--against shipped`` also prints each other candidate against ``shipped`` (the
+same seeds, the same warmed-up starting states), which isolates what that
+candidate adds on top of the shipped settings with much narrower intervals;
+those tables inform, the verdict is always against the reference.
+``--rescore --rows-from DIR`` pools the rows of runs on other seeds (written to
+DIR by the same command with another ``--first-seed``) with those in ``--out``.
+Run: ``.venv/bin/python tools/fidelity.py [--scenario highway3/dense] [--seeds 40]
 [--config 'step0.25={"episode":{"step_length_s":0.25}}'] [--workers 2]``.
 """
 
@@ -268,7 +275,10 @@ def compare(reference: list[dict], candidate: list[dict],
     return checks
 
 
-def table(checks: list[tuple[str, Criterion, Paired]]) -> tuple[str, bool]:
+def table(checks: list[tuple[str, Criterion, Paired]], base: str = "reference",
+          verdict: bool = True) -> tuple[str, bool]:
+    """The checks as a text table (``base``: the column name of the side compared
+    with; without ``verdict``, no tolerance, verdict or note columns)."""
     rows, all_pass = [], True
     for agent, crit, p in checks:
         ok = p.n > 0 and p.passes(crit.tolerance)
@@ -280,12 +290,15 @@ def table(checks: list[tuple[str, Criterion, Paired]]) -> tuple[str, bool]:
             change = f"×{p.candidate_mean / p.reference_mean:.3f} ({change})"
         rows.append({
             "driver": agent, "criterion": crit.label, "n": p.n,
-            "reference": f"{p.reference_mean:.2f}", "candidate": f"{p.candidate_mean:.2f}",
+            base: f"{p.reference_mean:.2f}", "candidate": f"{p.candidate_mean:.2f}",
             "change": change,
             "95 % CI": f"[{scale * p.ci_low:+.1f}, {scale * p.ci_high:+.1f}]{unit}",
             "tolerance": f"±{scale * crit.tolerance:g}{unit}",
             "verdict": "PASS" if ok else "FAIL",
             "note": p.note(crit.tolerance)})
+        if not verdict:
+            for column in ("tolerance", "verdict", "note"):
+                del rows[-1][column]
     return format_table(rows, list(rows[0]) if rows else []), all_pass
 
 
@@ -328,7 +341,16 @@ def get_options(args: list[str] | None = None) -> argparse.Namespace:
                         "running it again (e.g. the slow reference)")
     parser.add_argument("--rescore", action="store_true", help="run nothing: print the "
                         "tables from the CSVs the same command wrote before")
-    return parser.parse_args(args)
+    parser.add_argument("--rows-from", action="append", default=[], type=Path, metavar="DIR",
+                        help="with --rescore: also read the rows of a run on other seeds "
+                        "written to DIR (give --first-seed/--seeds spanning all of them)")
+    parser.add_argument("--against", metavar="NAME", default=None,
+                        help="also compare every other candidate with this one (e.g. "
+                        "shipped): informative, not part of the verdict")
+    options = parser.parse_args(args)
+    if options.rows_from and not options.rescore:
+        parser.error("--rows-from goes with --rescore")
+    return options
 
 
 def main(options: argparse.Namespace) -> int:
@@ -340,12 +362,18 @@ def main(options: argparse.Namespace) -> int:
     speed: dict[str, str] = {}
     csv_path = {name: options.out / f"{options.scenario.replace('/', '_')}-{name}.csv"
                 for name in configs}
+    if options.against is not None and options.against not in configs:
+        print(f"--against {options.against}: not one of {', '.join(configs)}")
+        return 2
     if options.rescore:
         for name, path in csv_path.items():
-            with path.open(newline="") as f:
-                results[name] = list(csv.DictReader(f))
-            speed[name] = f"rows from {path}"
-        return report(options.scenario, seeds, results, speed)
+            results[name] = []
+            for folder in [options.out, *options.rows_from]:
+                with (folder / path.name).open(newline="") as f:
+                    results[name] += list(csv.DictReader(f))
+            speed[name] = "rows from " + ", ".join(
+                str(folder / path.name) for folder in [options.out, *options.rows_from])
+        return report(options.scenario, seeds, results, speed, options.against)
     with multiprocessing.get_context("spawn").Pool(options.workers, _init_worker) as pool:
         for name, overrides in configs.items():
             if name in options.reuse:  # rows of an earlier run with the same seeds
@@ -370,12 +398,13 @@ def main(options: argparse.Namespace) -> int:
             print(f"{name}: {json.dumps(overrides)} → step {used.get('step_length_s')} s, "
                   f"{used.get('reset_mode')}, {used.get('window')}; {speed[name]} with "
                   f"{options.workers} workers", flush=True)
-    return report(options.scenario, seeds, results, speed)
+    return report(options.scenario, seeds, results, speed, options.against)
 
 
 def report(scenario: str, seeds: list[int], results: dict[str, list[dict]],
-           speed: dict[str, str]) -> int:
-    """Print each candidate's table against the reference; 0 when everything passes."""
+           speed: dict[str, str], against: str | None = None) -> int:
+    """Print each candidate's table against the reference (and, with ``against``,
+    against that candidate too); 0 when everything passes against the reference."""
     everything_passes = True
     for name in list(results)[1:]:
         text, ok = table(compare(results["reference"], results[name], seeds))
@@ -384,6 +413,14 @@ def report(scenario: str, seeds: list[int], results: dict[str, list[dict]],
         print(f"\n{scenario}: {name} vs reference, {len(seeds)} paired seeds "
               f"({seeds[0]}..{seeds[-1]}); {name}: {speed[name]}; reference: "
               f"{speed['reference']}{'; episodes FAILED' if failed else ''}")
+        print(text)
+    for name in list(results)[1:] if against else []:
+        if name == against:
+            continue
+        text, _ = table(compare(results[against], results[name], seeds), against, verdict=False)
+        print(f"\n{scenario}: {name} vs {against} — what {name} adds on top of {against}, "
+              f"{len(seeds)} paired seeds; informative: the verdict above is against the "
+              f"reference")
         print(text)
     return 0 if everything_passes else 1
 

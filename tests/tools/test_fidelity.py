@@ -110,3 +110,40 @@ def test_per_seed_reads_rows_back_from_csv_text():
              "truck_share_lane1": ""}]
     lane1 = per_seed(rows, "sumo", "truck_share_lane1", [1, 2])
     assert math.isnan(lane1[0]) and lane1[1] == 0.0
+
+
+def _rows(config: str, seeds: range, speed: float) -> list[dict]:
+    return [{"config": config, "scenario": "s", "agent": agent, "seed": seed, "episode": 0,
+             "reason": "timeout", "avg_speed_mps": speed + seed % 3, "overtakes": 10 + seed % 2,
+             "lane_changes_per_km": 0.5, "vehicles_within_100m": 11.0, "truck_samples": 0}
+            for agent in ("sumo", "keep_lane") for seed in seeds]
+
+
+def test_rescore_pools_rows_of_runs_on_other_seeds(tmp_path, capsys):
+    from tools.fidelity import get_options, main, write_rows
+
+    for folder, seeds in (("a", range(1000, 1003)), ("b", range(1003, 1006))):
+        for config, speed in (("reference", 20.0), ("shipped", 20.0), ("faster", 21.0)):
+            write_rows(_rows(config, seeds, speed), tmp_path / folder / f"s-{config}.csv")
+    args = ["--scenario", "s", "--seeds", "6", "--rescore", "--out", str(tmp_path / "a"),
+            "--rows-from", str(tmp_path / "b"), "--config", "faster={}", "--against", "shipped"]
+    assert main(get_options(args)) == 1  # 'faster' is +4.8 % on speed: beyond ±3 %
+    out = capsys.readouterr().out
+    assert "shipped vs reference, 6 paired seeds (1000..1005)" in out
+    assert "faster vs shipped" in out and "informative" in out
+    speed_lines = [line for line in out.splitlines() if "mean speed" in line]
+    # 3 tables (shipped and faster vs reference, faster vs shipped) × 2 drivers, all 6 seeds
+    assert [line.split()[4] for line in speed_lines] == ["6"] * 6
+    # speeds 21 → 22 m/s on average: +4.8 %, against the reference and against shipped
+    assert sum("×1.048 (+4.8%)" in line for line in speed_lines) == 4
+    assert "PASS" not in speed_lines[-1]  # the informative table has no verdict
+
+
+def test_rows_from_without_rescore_and_an_unknown_against_are_refused(tmp_path, capsys):
+    from tools.fidelity import get_options, main
+
+    with pytest.raises(SystemExit) as err:
+        get_options(["--rows-from", str(tmp_path)])
+    assert err.value.code == 2
+    assert main(get_options(["--rescore", "--against", "nothing", "--out", str(tmp_path)])) == 2
+    assert "--against nothing: not one of reference, shipped" in capsys.readouterr().out
