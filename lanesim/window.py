@@ -14,9 +14,14 @@ vehicles that would have crossed the window's edges, the road's own new
 arrivals included (they start as ghosts at their entry), while the cost
 follows the ego's surroundings instead of the road's length.
 
-Two approximations, checked by ``tools/fidelity.py`` against the whole road:
-outside the window a ghost keeps its speed (it only falls in behind a slower
-ghost ahead in its lane, never drives through it), and a vehicle near the
+Two approximations, checked by ``tools/fidelity.py`` against the whole road.
+Outside the window a ghost on the ego's road drifts, with a time constant of
+``GHOST_RELAX_S``, to the mean speed SUMO's vehicles drive in its lane inside
+the window (it never drives through a slower ghost ahead in its lane: it
+falls in behind it). A ghost that kept the speed it left with instead froze
+one moment of stop-and-go traffic for the rest of the episode: slow ghosts
+ahead that the ego later caught up with added 12 % to the vehicles a
+``keep_lane`` ego overtakes (README, fidelity guard). And a vehicle near the
 front edge has lost its real leader, so within ``FRONT_HOLD_M`` of the edge it
 follows the nearest ghost ahead in its lane (held to that ghost's speed while it
 is close) instead of speeding away. Vehicles are put back only at least the
@@ -51,6 +56,10 @@ GHOST_REACH_M = 3000.0
 GHOST_GAP_M, GHOST_HEADWAY_S = 7.5, 1.0
 #: A vehicle near the front follows a ghost ahead closer than gap + this × its speed.
 FOLLOW_HEADWAY_S = 3.0
+#: Time constant (s) of a ghost's drift to its lane's mean speed in the window:
+#: 10 s overshot (the traffic around a keep_lane ego 5 % thinner), keeping the
+#: speed (no drift) gave 12 % more overtakes; 30 s passes the fidelity guard.
+GHOST_RELAX_S = 30.0
 
 
 class RouteCoordinates:
@@ -122,15 +131,19 @@ class _Ghosts:
         self.speed_mps = np.zeros(0)
         self.lane = np.zeros(0, int)
         self.factor = np.zeros(0)
+        self.top_mps = np.zeros(0)  # its type's top speed
         self.type_ids: list[str] = []
 
     def __len__(self) -> int:
         return len(self.type_ids)
 
-    def extend(self, rows: list[tuple[int, float, float, int, float, str]]) -> None:
+    def extend(self, rows: list[tuple[int, float, float, int, float, str]],
+               top_mps: dict[str, float]) -> None:
+        """Add ghosts; ``top_mps`` gives each type's top speed."""
         if not rows:
             return
         route, pos, speed, lane, factor, types = zip(*rows, strict=True)
+        self.top_mps = np.concatenate([self.top_mps, [top_mps[x] for x in types]])
         self.route = np.concatenate([self.route, route]).astype(int)
         self.pos_m = np.concatenate([self.pos_m, pos])
         self.speed_mps = np.concatenate([self.speed_mps, speed])
@@ -146,6 +159,7 @@ class _Ghosts:
         self.route, self.pos_m = self.route[mask], self.pos_m[mask]
         self.speed_mps, self.lane, self.factor = (self.speed_mps[mask], self.lane[mask],
                                                   self.factor[mask])
+        self.top_mps = self.top_mps[mask]
         self.type_ids = [t for t, k in zip(self.type_ids, mask, strict=True) if k]
 
 
@@ -202,6 +216,7 @@ class TrafficWindow:
                 self.refused += 1
         self._pending.clear()
         near_front = []
+        lane_speeds: dict[int, list[float]] = {}  # the ego road's lanes in the window
         for vid, state in vehicles.states(on_road).items():
             s = self.coords.s(state.road_id, state.lane_pos_m)
             if s is None:
@@ -209,6 +224,8 @@ class TrafficWindow:
                     vehicles.remove(vid)
                 continue  # inside a junction: placed at the next look
             if rear <= s <= front:
+                if state.road_id in self.coords.route_edges:
+                    lane_speeds.setdefault(state.lane_index, []).append(state.speed_mps)
                 if s > front - FRONT_HOLD_M:
                     near_front.append((vid, s, self._lane_key(state.road_id, state.lane_index),
                                        state.speed_mps))
@@ -223,8 +240,9 @@ class TrafficWindow:
                             details.type_id))
             self._held.discard(vid)
             vehicles.remove(vid)
-        ghosts.extend(leaving)
+        ghosts.extend(leaving, {x[5]: vehicles.type_max_speed(x[5]) for x in leaving})
         s, edge, key = self._locate_ghosts()
+        self._relax_ghosts(key, {k: float(np.mean(v)) for k, v in lane_speeds.items()}, dt)
         self._queue_ghosts(s, key)
         self._follow_ghosts(near_front, s, key)
         with np.errstate(invalid="ignore"):
@@ -289,6 +307,17 @@ class TrafficWindow:
             elif vid in self._held:
                 vehicles.hold_speed(vid, None)
                 self._held.discard(vid)
+
+    def _relax_ghosts(self, key: np.ndarray, flow: dict[int, float], dt: float) -> None:
+        """Ghosts on the ego road's lanes drift to the mean speed SUMO's vehicles
+        drive in their lane in the window (capped by their type's top speed);
+        ghosts elsewhere (an on-ramp, a lane no vehicle in the window is in) keep theirs."""
+        g = self._ghosts
+        target = np.array([flow.get(int(k), np.nan) if k < 64 else np.nan for k in key])
+        target = np.minimum(target, g.top_mps)
+        ok = ~np.isnan(target)
+        rate = min(1.0, dt / GHOST_RELAX_S)
+        g.speed_mps[ok] += (target[ok] - g.speed_mps[ok]) * rate
 
     def _queue_ghosts(self, s: np.ndarray, lane: np.ndarray) -> None:
         """Ghosts in one lane do not drive through each other: a ghost that came

@@ -79,6 +79,13 @@ class BackgroundVehicles:
         return VehicleDetails(vehicle.getTypeID(vid), vehicle.getSpeedFactor(vid),
                               tuple(vehicle.getRoute(vid)), vehicle.getRouteIndex(vid))
 
+    def type_max_speed(self, type_id: str) -> float:
+        """A vehicle type's top speed."""
+        top = self._type_max_mps.get(type_id)
+        if top is None:
+            top = self._type_max_mps[type_id] = self._api.vehicletype.getMaxSpeed(type_id)
+        return top
+
     def remove(self, vid: str) -> None:
         """Take a vehicle out, on the road or still waiting to enter."""
         if vid in self._subscribed:  # SUMO would look for it at the next step otherwise
@@ -102,9 +109,7 @@ class BackgroundVehicles:
             route_id = f"window_route{len(self._routes)}"
             self._sim._guard(lambda: api.route.add(route_id, list(edges)), "adding a route")
             self._routes[edges] = route_id
-        top = self._type_max_mps.get(type_id)
-        if top is None:
-            top = self._type_max_mps[type_id] = api.vehicletype.getMaxSpeed(type_id)
+        top = self.type_max_speed(type_id)
         limit = api.lane.getMaxSpeed(f"{edges[0]}_{lane_index}") * speed_factor
         speed = max(0.0, min(speed_mps, top, limit) - 0.01)
         self._sim._guard(lambda: api.vehicle.add(
