@@ -226,6 +226,9 @@ def main() -> None:
     configs = {"reference (0.1 s, whole road, warm-up)": REFERENCE, "as shipped": {}}
     if shipped.window is None:
         configs["shipped + window 300/600 m"] = {"traffic": {"window": WINDOW}}
+    else:
+        configs["shipped, whole road"] = {"traffic": {"window": {"behind_m": 0,
+                                                                 "ahead_m": 0}}}
     print(f"{SCENARIO} as shipped: step {shipped.step_length_s:g} s, reset "
           f"{shipped.reset_mode}, window {shipped.window}; random actions, resets included, "
           f"{args.decisions} decisions per run, median of {args.repeats}; "
