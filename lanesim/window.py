@@ -60,6 +60,8 @@ FOLLOW_HEADWAY_S = 3.0
 #: 10 s overshot (the traffic around a keep_lane ego 5 % thinner), keeping the
 #: speed (no drift) gave 12 % more overtakes; 30 s passes the fidelity guard.
 GHOST_RELAX_S = 30.0
+#: Lane keys are ``group * LANE_KEY_GROUP + lane index``; group 0 is the ego's road.
+LANE_KEY_GROUP = 64
 
 
 class RouteCoordinates:
@@ -259,7 +261,7 @@ class TrafficWindow:
         """One number per lane: the ego route's lanes by index, others per edge."""
         group = 0 if road_id in self.coords.route_edges else self._edge_keys.setdefault(
             road_id, len(self._edge_keys) + 1)
-        return group * 64 + lane_index
+        return group * LANE_KEY_GROUP + lane_index
 
     def _locate_ghosts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each ghost's place along the ego's route (NaN once it has left the
@@ -275,7 +277,7 @@ class TrafficWindow:
             s[mine] = np.where(ended, np.nan, route.s0_m[k] + g.pos_m[mine] - route.starts_m[k])
             edge[mine] = k
             group[mine] = np.where(route.on_ego_route[k], 0, route.edge_key[k])
-        return s, edge, group * 64 + g.lane
+        return s, edge, group * LANE_KEY_GROUP + g.lane
 
     def _follow_ghosts(self, near_front: list, s: np.ndarray, key: np.ndarray) -> None:
         """Vehicles near the window's front follow the ghost ahead in their lane.
@@ -313,7 +315,7 @@ class TrafficWindow:
         drive in their lane in the window (capped by their type's top speed);
         ghosts elsewhere (an on-ramp, a lane no vehicle in the window is in) keep theirs."""
         g = self._ghosts
-        target = np.array([flow.get(int(k), np.nan) if k < 64 else np.nan for k in key])
+        target = np.array([flow.get(int(k), np.nan) if k < LANE_KEY_GROUP else np.nan for k in key])
         target = np.minimum(target, g.top_mps)
         ok = ~np.isnan(target)
         rate = min(1.0, dt / GHOST_RELAX_S)

@@ -190,3 +190,32 @@ def test_a_non_whole_step_interval_is_one_line_from_the_cli(run_cli, tmp_path):
     assert result.status == 2
     assert "not a whole number of SUMO steps" in result.error_line()
     assert not (tmp_path / "out").exists()
+
+
+def test_ghosts_drift_to_their_lanes_speed_in_the_window():
+    from lanesim.network import RoadNetwork
+    from lanesim.scenario import WindowConfig
+    from lanesim.traffic import ego_route
+    from lanesim.window import (
+        GHOST_RELAX_S,
+        LANE_KEY_GROUP,
+        RouteCoordinates,
+        TrafficWindow,
+        _Ghosts,
+    )
+
+    sc = load_scenario("highway3/dense")
+    net = RoadNetwork(sc.network_file)
+    coords = RouteCoordinates(net, ego_route(sc, net))
+    window = TrafficWindow(net, coords, WindowConfig(300.0, 600.0), keep_out_m=120.0)
+    window._ghosts = ghosts = _Ghosts()
+    ghosts.extend([(0, 0.0, 10.0, 0, 1.0, "car"), (0, 0.0, 30.0, 1, 1.0, "truck"),
+                   (0, 0.0, 20.0, 2, 1.0, "car"), (0, 0.0, 15.0, 0, 1.0, "car")],
+                  {"car": 40.0, "truck": 22.0})
+    key = np.array([0, 1, 2, 3 * LANE_KEY_GROUP])  # the last one is on another road
+    window._relax_ghosts(key, {0: 25.0, 1: 25.0}, dt=3.0)
+    rate = 3.0 / GHOST_RELAX_S
+    assert ghosts.speed_mps[0] == pytest.approx(10.0 + 15.0 * rate)  # towards lane 0's 25
+    assert ghosts.speed_mps[1] == pytest.approx(30.0 - 8.0 * rate)  # its type's top: 22 m/s
+    assert ghosts.speed_mps[2] == 20.0  # no vehicle in lane 2 of the window: unchanged
+    assert ghosts.speed_mps[3] == 15.0  # off the ego's road: unchanged
