@@ -315,7 +315,10 @@ class TrafficWindow:
         drive in their lane in the window (capped by their type's top speed);
         ghosts elsewhere (an on-ramp, a lane no vehicle in the window is in) keep theirs."""
         g = self._ghosts
-        target = np.array([flow.get(int(k), np.nan) if k < LANE_KEY_GROUP else np.nan for k in key])
+        by_lane = np.full(LANE_KEY_GROUP, np.nan)
+        by_lane[list(flow)] = list(flow.values())
+        on_road = key < LANE_KEY_GROUP
+        target = np.where(on_road, by_lane[np.where(on_road, key, 0)], np.nan)
         target = np.minimum(target, g.top_mps)
         ok = ~np.isnan(target)
         rate = min(1.0, dt / GHOST_RELAX_S)
