@@ -1,11 +1,15 @@
 """Reading, removing and inserting background vehicles: what the traffic window asks of SUMO.
 
 :class:`BackgroundVehicles` works on a running :class:`~lanesim.sumo.Simulation`
-with an ego. Every background vehicle gets one variable subscription (edge,
-lane position, lane index, speed) when first seen, so :meth:`states` reads them
-all in one call; the details needed to take a vehicle out and put it back later
-(type, speed factor, route and the place on it) are read only when it is taken
-out, which happens a few times a second at most.
+with an ego. :meth:`states` reads each vehicle's edge, lane position, lane
+index and speed when the window asks (once a simulated second). On libsumo it
+uses plain getters: SUMO fills every subscription at every step, and with 0.5 s
+steps that cost more (~100 µs a step for ~40 vehicles) than the getters once a
+second. Over TraCI, where every getter is a round trip to the SUMO process,
+each vehicle gets one variable subscription instead when first seen, so
+:meth:`states` reads them all in one message. The details needed to take a vehicle out and put it
+back later (type, speed factor, route and the place on it) are read only when
+it is taken out, which happens a few times a second at most.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from lanesim.sumo.simulation import Simulation
 
 _SPEED, _ROAD_ID, _LANE_INDEX, _LANE_POSITION = 0x40, 0x50, 0x52, 0x56
 _VARS = [_ROAD_ID, _LANE_POSITION, _LANE_INDEX, _SPEED]
+
 _REMOVE_VAPORIZED = 3
 
 
@@ -42,6 +47,7 @@ class BackgroundVehicles:
         self._sim = sim
         self._api = sim.api
         self._ego_id = ego_id
+        self._subscribe = sim.backend == "traci"
         self._subscribed: set[str] = set()
         self._routes: dict[tuple[str, ...], str] = {}
         self._type_max_mps: dict[str, float] = {}
@@ -56,23 +62,26 @@ class BackgroundVehicles:
 
     def states(self, ids: tuple[str, ...]) -> dict[str, VehicleState]:
         """Edge, lane position, lane index and speed of each of ``ids`` (after the last step)."""
-        api = self._api
-        for vid in ids:
-            if vid not in self._subscribed:
-                api.vehicle.subscribe(vid, _VARS)
-                self._subscribed.add(vid)
-        results = api.vehicle.getAllSubscriptionResults()
+        vehicle = self._api.vehicle
+        results = self._subscription_results(ids) if self._subscribe else {}
+        road, pos, lane, speed = (vehicle.getRoadID, vehicle.getLanePosition,
+                                  vehicle.getLaneIndex, vehicle.getSpeed)
         out = {}
         for vid in ids:
             r = results.get(vid)
             if r and _ROAD_ID in r:
                 out[vid] = VehicleState(r[_ROAD_ID], r[_LANE_POSITION], r[_LANE_INDEX],
                                         r[_SPEED])
-            else:  # subscribed just now: its values come with the next step
-                vehicle = api.vehicle
-                out[vid] = VehicleState(vehicle.getRoadID(vid), vehicle.getLanePosition(vid),
-                                        vehicle.getLaneIndex(vid), vehicle.getSpeed(vid))
+            else:  # libsumo, or subscribed just now: its values come with the next step
+                out[vid] = VehicleState(road(vid), pos(vid), lane(vid), speed(vid))
         return out
+
+    def _subscription_results(self, ids: tuple[str, ...]) -> dict:
+        for vid in ids:
+            if vid not in self._subscribed:
+                self._api.vehicle.subscribe(vid, _VARS)
+                self._subscribed.add(vid)
+        return self._api.vehicle.getAllSubscriptionResults()
 
     def details(self, vid: str) -> VehicleDetails:
         vehicle = self._api.vehicle
