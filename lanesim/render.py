@@ -52,6 +52,11 @@ VIEWS = ("road_up", "heading_up")
 #: Fractional bits of the fixed-point coordinates handed to OpenCV's fill calls.
 _SHIFT = 4
 _ONE = 1 << _SHIFT
+#: A vehicle's corners from its front point, in drawing order (front-left,
+#: front-right, back-right, back-left): steps along its half length ahead and
+#: its half width to the right.
+_AHEAD_STEPS = np.array([0.0, 0.0, -2.0, -2.0])
+_RIGHT_STEPS = np.array([-1.0, 1.0, 1.0, -1.0])
 
 
 def _heavy_vehicle_prefixes() -> dict[str, RGB]:
@@ -205,9 +210,10 @@ class BirdsEyeRenderer:
         xy = xy.reshape(-1, 2)
         sin, cos = math.sin(heading), math.cos(heading)
         dx, dy = xy[:, 0] - cx, xy[:, 1] - cy
-        u = self._ego_u + (dx * cos - dy * sin) * (1.0 / self._mpp_u)
-        v = self._ego_v - (dx * sin + dy * cos) * (1.0 / self._mpp_v)
-        return np.stack([u, v], axis=1).reshape(shape)
+        out = np.empty(xy.shape)
+        out[:, 0] = self._ego_u + (dx * cos - dy * sin) * (1.0 / self._mpp_u)
+        out[:, 1] = self._ego_v - (dx * sin + dy * cos) * (1.0 / self._mpp_v)
+        return out.reshape(shape)
 
     # -- the frame -----------------------------------------------------------
 
@@ -284,11 +290,12 @@ class BirdsEyeRenderer:
         right_v = sin_rel * (nb.width_m * (ppm_v / 2))
         # Corners in drawing order: front-left, front-right, back-right, back-left
         # (the front point is the centre + ahead).
-        fu, fv = front_px[:, 0], front_px[:, 1]
-        bu, bv = fu - 2 * ahead_u, fv - 2 * ahead_v
-        quads = np.stack([np.stack([fu - right_u, fu + right_u, bu + right_u, bu - right_u], 1),
-                          np.stack([fv - right_v, fv + right_v, bv + right_v, bv - right_v], 1)],
-                         2)
+        ahead = np.empty(front_px.shape)
+        ahead[:, 0], ahead[:, 1] = ahead_u, ahead_v
+        right = np.empty(front_px.shape)
+        right[:, 0], right[:, 1] = right_u, right_v
+        quads = (front_px[:, None, :] + _AHEAD_STEPS[:, None] * ahead[:, None, :]
+                 + _RIGHT_STEPS[:, None] * right[:, None, :])
         fixed = np.rint(quads * _ONE).astype(np.int32)
         colour_of = self._colour_of
         for quad, type_id in zip(fixed, nb.type_ids, strict=True):
