@@ -29,6 +29,7 @@ _MAX_CACHED_CELLS = 4096
 #: (ahead, right) signs of a rectangle's corners: front-left, front-right, rear-right, rear-left.
 _CORNER_SIGNS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])
 _NEXT_CORNER = np.array([1, 2, 3, 0])
+_AHEAD_SIGNS, _RIGHT_SIGNS = _CORNER_SIGNS[None, :, 0, None], _CORNER_SIGNS[None, :, 1, None]
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,8 @@ class RaySensor:
             lam = np.multiply(inv, lam_num, out=inv)
             hit = np.abs(t - np.float32(0.5)) <= np.float32(0.5)
             hit &= lam >= 0
-        dist = np.where(hit, lam, np.float32(self.range_m)).min(axis=0)
+        np.putmask(lam, ~hit, np.float32(self.range_m))
+        dist = lam.min(axis=0)
         return np.minimum(dist * np.float32(1.0 / self.range_m), np.float32(1.0))
 
     def _vehicle_faces(self, nb: Neighbours, ox: float, oy: float, sin: float,
@@ -163,7 +165,8 @@ class RaySensor:
         axes[:, 0, 0], axes[:, 0, 1] = rel_sin * half_len, rel_cos * half_len
         axes[:, 1, 0], axes[:, 1, 1] = rel_cos * half_wid, -rel_sin * half_wid
         # Corners front-left, front-right, rear-right, rear-left; face k runs k → k+1.
-        corners = centre + np.einsum("ck,nkd->ncd", _CORNER_SIGNS, axes)
+        corners = centre + (_AHEAD_SIGNS * axes[:, None, 0, :]
+                            + _RIGHT_SIGNS * axes[:, None, 1, :])
         starts = corners[seen]
         ends = corners[:, _NEXT_CORNER][seen]
         return starts, ends - starts
