@@ -28,7 +28,7 @@ is close) instead of speeding away. Vehicles are put back only at least the
 observation's reach + 20 m from the ego (the scenario refuses a window closer
 than the sensor range + 100 m), so none appears in view. SUMO inserts a
 returning vehicle only where it fits; one that does not fit stays a ghost and
-tries again a second later a safe gap further on, as a vehicle queued behind
+tries again at the next upkeep a safe gap further on, as a vehicle queued behind
 the window's edge would.
 """
 
@@ -45,8 +45,10 @@ from lanesim.scenario import WindowConfig
 from lanesim.sumo import EgoState, Simulation
 from lanesim.sumo.vehicles import BackgroundVehicles
 
-#: How often (simulated seconds) vehicles are taken out and put back.
-MAINTAIN_EVERY_S = 1.0
+#: How often (simulated seconds) vehicles are taken out and put back: every
+#: 2 s passes the fidelity guard as every 1 s did (README; on 640 paired seeds
+#: it moved no criterion by more than 2 %) at half the upkeep.
+MAINTAIN_EVERY_S = 2.0
 #: Vehicles this close to the window's front follow the ghosts ahead of them.
 FRONT_HOLD_M = 150.0
 #: Ghosts further than this outside the window are dropped: they cannot come back
@@ -192,7 +194,7 @@ class TrafficWindow:
         self.maintain(ego, time_s)
 
     def maintain(self, ego: EgoState, time_s: float) -> None:
-        """Once a second of simulated time: move vehicles out of and into SUMO."""
+        """Every ``MAINTAIN_EVERY_S`` of simulated time: move vehicles out of and into SUMO."""
         if time_s + 1e-9 < self._next_s:
             return
         dt = time_s - self._last_s

@@ -2,14 +2,14 @@
 
 :class:`BackgroundVehicles` works on a running :class:`~lanesim.sumo.Simulation`
 with an ego. :meth:`states` reads each vehicle's edge, lane position, lane
-index and speed when the window asks (once a simulated second). On libsumo it
-uses plain getters: SUMO fills every subscription at every step, and with 0.5 s
-steps that cost more (~100 µs a step for ~40 vehicles) than the getters once a
-second. Over TraCI, where every getter is a round trip to the SUMO process,
-each vehicle gets one variable subscription instead when first seen, so
-:meth:`states` reads them all in one message. The details needed to take a vehicle out and put it
-back later (type, speed factor, route and the place on it) are read only when
-it is taken out, which happens a few times a second at most.
+index and speed when the window asks (every 2 simulated seconds). On libsumo
+it uses plain getters: SUMO fills every subscription at every step, and with
+0.5 s steps that cost more (~100 µs a step for ~40 vehicles) than the getters.
+Over TraCI, where every getter is a round trip to the SUMO process, each
+vehicle gets one variable subscription instead when first seen, so
+:meth:`states` reads them all in one message. The details needed to take a
+vehicle out and put it back later (type, speed factor, route and the place on
+it) are read only when it is taken out, a few times a second at most.
 """
 
 from __future__ import annotations
