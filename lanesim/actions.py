@@ -9,6 +9,7 @@ exist, or while one is in progress, is executed as IDLE and flagged.
 
 from __future__ import annotations
 
+import operator
 from enum import IntEnum, StrEnum
 
 import numpy as np
@@ -41,6 +42,19 @@ class EgoDriver(StrEnum):
         if self is EgoDriver.AGENT:
             return safety
         return "sumo_driver" if self is EgoDriver.SUMO else "sumo_keep_lane"
+
+
+def parse_action(action) -> Action | None:
+    """The action an env step was given (a Python or numpy integer, or a 0-d integer
+    array, as ``Discrete(5).contains`` accepts), or None if it is not one of them.
+
+    A few µs cheaper per step than asking the gymnasium space, which converts
+    through numpy."""
+    try:
+        index = operator.index(action)
+    except TypeError:
+        return None
+    return Action(index) if 0 <= index < len(Action) else None
 
 
 #: Lane-index direction of each lane-change action (SUMO: index 0 is rightmost).

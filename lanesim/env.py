@@ -90,7 +90,7 @@ import numpy as np
 from gymnasium import spaces
 
 import lanesim
-from lanesim.actions import LANE_DIRECTION, Action, EgoDriver, action_mask
+from lanesim.actions import LANE_DIRECTION, Action, EgoDriver, action_mask, parse_action
 from lanesim.errors import LanesimError
 from lanesim.highway_observations import RoadFrame, highway_parts
 from lanesim.hud import HudState, draw_hud
@@ -242,11 +242,11 @@ class HighwayEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise LanesimError("env", "step() after the episode ended", "call reset() first")
-        if not self.action_space.contains(action):
+        parsed = parse_action(action)
+        if parsed is None:
             raise LanesimError("env", f"action {action!r} is not in Discrete(5)",
                                "use 0 LANE_LEFT, 1 IDLE, 2 LANE_RIGHT, 3 FASTER, 4 SLOWER")
-        sc = self.scenario
-        action = Action(int(action))
+        sc, action = self.scenario, parsed
         before = self._ego
         flags = {"invalid_action": False, "refused": False, "lane_change_started": False}
         direction = self._apply(action, flags) if self.ego_driver.agent_drives else 0

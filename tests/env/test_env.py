@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import lanesim
 from lanesim.actions import Action
 from lanesim.env import HighwayEnv
+from lanesim.errors import LanesimError
 from lanesim.rewards import TERMS
 
 SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
@@ -89,6 +90,17 @@ def test_impossible_lane_change_is_idle_and_flagged():
         _, _, _, _, info = env.step(Action.LANE_RIGHT)
         assert info["lane_change_started"] and not info["invalid_action"]
         assert info["action_mask"][Action.LANE_LEFT] == 0  # a change is in progress
+
+
+def test_an_action_outside_discrete_5_is_refused_and_integer_kinds_are_taken():
+    with HighwayEnv("highway3/light", overrides=short()) as env:
+        env.reset(seed=0)
+        for bad in (5, -1, 1.0, "1", None, np.array([1]), np.array(2.0)):
+            with pytest.raises(LanesimError, match=r"is not in Discrete\(5\)"):
+                env.step(bad)
+        for good in (np.int64(3), np.uint8(4), np.array(1), True):
+            _, _, terminated, truncated, info = env.step(good)
+            assert not (terminated or truncated) and info["time_s"] > 0
 
 
 def test_lane_change_takes_visible_time():
