@@ -104,7 +104,7 @@ from lanesim.scenario import Scenario, load_scenario
 from lanesim.sensor import RaySensor
 from lanesim.sumo import EgoState, Simulation, Snapshot, SumoConfig, sumo_version
 from lanesim.traffic import EGO_TYPE_ID, ego_route, write_route_file
-from lanesim.warmstate import WarmStates
+from lanesim.warmstate import Trim, WarmStates
 from lanesim.window import RouteCoordinates, TrafficWindow
 
 EGO_ID = "ego"
@@ -194,8 +194,9 @@ class HighwayEnv(gym.Env):
         self.sumo_seed = int(seed) % SUMO_SEED_RANGE if seed is not None else int(
             self.np_random.integers(0, SUMO_SEED_RANGE))
         self._wall_start = time.perf_counter()
+        ghosts = None
         if sc.reset_mode == "warm_state":
-            self._warm_pool().start(self._sim, self.sumo_seed)
+            ghosts = self._warm_pool().start(self._sim, self.sumo_seed)
         else:
             self._sim.start(self._sumo_config(self.sumo_seed, None))
             warmup_steps = round(sc.traffic.warmup_s / sc.step_length_s)
@@ -210,12 +211,12 @@ class HighwayEnv(gym.Env):
                 raise LanesimError(str(sc.source or sc.name),
                                    f"ego.start_lane = {lane} but edge '{first_edge.id}' has "
                                    f"{first_edge.lane_count} lanes", "use a smaller index")
-        depart = min(sc.ego.depart_pos_m, first_edge.length_m - 1.0)
+        depart = self._depart_m(first_edge)
         snap = self._sim.add_ego(EGO_ID, self.route, EGO_TYPE_ID, lane, depart,
                                  context_range_m=max(sc.observation.reach_m, 100.0))
         self._sim.set_control(self.ego_driver.control_mode(sc.ego.safety))
         if self._window is not None:
-            self._window.start(self._sim, EGO_ID, snap.ego, snap.time_s)
+            self._window.start(self._sim, EGO_ID, snap.ego, snap.time_s, ghosts)
         self._snap, self._ego = snap, snap.ego
         self._frame = None
         if self.renderer.options.augment.per_frame:  # only then: default runs draw as before
@@ -348,8 +349,18 @@ class HighwayEnv(gym.Env):
 
     def _warm_pool(self) -> WarmStates:
         if self._warm_states is None:
-            self._warm_states = WarmStates(self.scenario, self._routes(), self._sumo_config)
+            trim = None
+            if self._window is not None:  # states hold only the window at the ego's start
+                first = self.network.edges[self.route[0]]
+                centre = self._window.coords.s(first.id, self._depart_m(first)) or 0.0
+                trim = Trim(lambda sim: self._window.trim(sim, centre),
+                            self._window.trim_recipe(centre))
+            self._warm_states = WarmStates(self.scenario, self._routes(), self._sumo_config,
+                                           trim=trim)
         return self._warm_states
+
+    def _depart_m(self, first_edge) -> float:
+        return min(self.scenario.ego.depart_pos_m, first_edge.length_m - 1.0)
 
     def _routes(self) -> Path:
         if self._route_file is None:

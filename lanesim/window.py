@@ -44,6 +44,7 @@ from lanesim.network import RoadNetwork
 from lanesim.scenario import WindowConfig
 from lanesim.sumo import EgoState, Simulation
 from lanesim.sumo.vehicles import BackgroundVehicles
+from lanesim.warmstate import WarmGhosts
 
 #: How often (simulated seconds) vehicles are taken out and put back: every
 #: 2 s passes the fidelity guard as every 1 s did (README; on 640 paired seeds
@@ -64,6 +65,10 @@ FOLLOW_HEADWAY_S = 3.0
 GHOST_RELAX_S = 30.0
 #: Lane keys are ``group * LANE_KEY_GROUP + lane index``; group 0 is the ego's road.
 LANE_KEY_GROUP = 64
+#: A warmed-up state trimmed for the window keeps this much more road on each
+#: side than the window (the ego enters a step or more later; the first upkeep
+#: takes out what has left by then).
+TRIM_MARGIN_M = 50.0
 
 
 class RouteCoordinates:
@@ -180,10 +185,44 @@ class TrafficWindow:
         self._route_list: list[_Route] = []
         self._edge_keys: dict[str, int] = {}
 
-    def start(self, sim: Simulation, ego_id: str, ego: EgoState, time_s: float) -> None:
-        """A new episode: take everything outside the window out of SUMO."""
+    def trim_recipe(self, centre_s: float) -> dict:
+        """What decides which vehicles :meth:`trim` takes out (for the state cache's key)."""
+        return {"behind_m": self.behind_m, "ahead_m": self.ahead_m, "centre_m": centre_s,
+                "margin_m": TRIM_MARGIN_M, "route": sorted(self.coords.route_edges)}
+
+    def trim(self, sim: Simulation, centre_s: float) -> list[list]:
+        """Take the vehicles the window would not keep around an ego at ``centre_s``
+        (along its route) out of a warmed-up simulation that has no ego yet; return
+        them as ghost rows: [edges of their route, position along it, speed, lane,
+        speed factor, type]. :meth:`start` takes them back as ghosts."""
+        vehicles = BackgroundVehicles(sim, ego_id="")
+        rear = centre_s - self.behind_m - TRIM_MARGIN_M
+        front = centre_s + self.ahead_m + TRIM_MARGIN_M
+        rows = []
+        for vid, state in vehicles.states(vehicles.ids()).items():
+            s = self.coords.s(state.road_id, state.lane_pos_m)
+            if s is None or rear <= s <= front:
+                continue  # kept (one off the ego's roads goes at the first upkeep)
+            details = vehicles.details(vid)
+            r = self._route(details.route)
+            pos = float(self._route_list[r].starts_m[details.route_index]) + state.lane_pos_m
+            rows.append([list(details.route), pos, state.speed_mps, state.lane_index,
+                         details.speed_factor, details.type_id])
+            vehicles.remove(vid)
+        return rows
+
+    def start(self, sim: Simulation, ego_id: str, ego: EgoState, time_s: float,
+              ghosts: WarmGhosts | None = None) -> None:
+        """A new episode: take everything outside the window out of SUMO; ``ghosts``
+        are the vehicles a trimmed warm state left out (:meth:`trim`)."""
         self._vehicles = BackgroundVehicles(sim, ego_id)
         self._ghosts = _Ghosts()
+        if ghosts is not None and ghosts.rows:
+            dt = time_s - ghosts.time_s
+            rows = [(self._route(tuple(edges)), pos + speed * dt, speed, lane, factor, type_id)
+                    for edges, pos, speed, lane, factor, type_id in ghosts.rows]
+            self._ghosts.extend(rows, {row[5]: self._vehicles.type_max_speed(row[5])
+                                       for row in rows})
         self._pending: dict[str, tuple] = {}
         self._held: set[str] = set()  # vehicles following a ghost
         self._count = 0

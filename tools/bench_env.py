@@ -1,6 +1,7 @@
 """Environment speed: decisions per second, resets included, and where the time goes.
 
-Four tables, each measured side by side in one run (medians of ``--repeats``):
+Four tables (``--tables env lengths breakdown``: 1 and 2, 3, 4), each measured
+side by side in one run (medians of ``--repeats``):
 
 1. ``lanesim/Highway-v0`` (``highway3/dense``) with random actions, resets
    included, for the reference settings (0.1 s SUMO steps, the whole road, the
@@ -12,13 +13,15 @@ Four tables, each measured side by side in one run (medians of ``--repeats``):
    the ``bench`` extra; skipped with a note when it is missing).
 3. Cost against road length: highway3-like roads of 2, 6 and 12 km (built with
    ``lanesim net new``) at the same density, road filled by the warm-up, whole
-   road against the traffic window; also plotted to ``--plot``.
+   road against the traffic window, with each one's median reset (a reset loads
+   the whole road's warmed-up state); also plotted to ``--plot``.
 4. A per-part breakdown (µs per decision) of the shipped settings: SUMO
    stepping, the window's upkeep, the observation image, the sensor, the KPIs,
    and the rest (actions, reward, Python).
 
 Warmed-up states are built before timing starts (``env.warm()``), as they are
-after the first run on any machine. Run: ``.venv/bin/python tools/bench_env.py``.
+after the first run on any machine. Run: ``.venv/bin/python tools/bench_env.py``
+(``--tables lengths`` measures table 3 alone).
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ PARTS = {"image+sensor": {"image": True, "sensor": True, "ego": True},
          "occ. grid": {"image": False, "sensor": False, "ego": True, "occupancy_grid": True},
          "ttc": {"image": False, "sensor": False, "ego": True, "time_to_collision": True}}
 WINDOW = {"behind_m": 300.0, "ahead_m": 600.0}
+TABLES = ("env", "lengths", "breakdown")  # tables 1 and 2, table 3, table 4
 
 
 def run_env(scenario: str, overrides: dict, decisions: int, seed: int) -> dict:
@@ -221,6 +225,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--lengths-km", type=float, nargs="+", default=[2.0, 6.0, 12.0])
     parser.add_argument("--plot", type=Path, default=Path("runs/bench/env_vs_road_length.png"))
+    parser.add_argument("--tables", nargs="+", choices=TABLES, default=list(TABLES),
+                        help="which tables to measure (default: all)")
     args = parser.parse_args()
     shipped = load_scenario(SCENARIO)
     configs = {"reference (0.1 s, whole road, warm-up)": REFERENCE, "as shipped": {}}
@@ -234,6 +240,18 @@ def main() -> None:
           f"{args.decisions} decisions per run, median of {args.repeats}; "
           f"{platform.machine()}, Python {platform.python_version()}")
 
+    if "env" in args.tables:
+        env_tables(configs, args)
+    if "lengths" in args.tables:
+        length_table(shipped.step_length_s, args)
+    if "breakdown" in args.tables:
+        print("\nper decision (µs), as shipped, image+sensor")
+        runs = [breakdown({}, args.decisions // 3, s) for s in range(args.repeats)]
+        for name in runs[0]:
+            print(f"  {name:32s} {statistics.median(r.get(name, 0.0) for r in runs):9.0f}")
+
+
+def env_tables(configs: dict[str, dict], args: argparse.Namespace) -> None:
     print(f"\n{'settings':40s} {'observation':13s} {'decisions/s':>12s} {'sim s/s':>8s} "
           f"{'reset ms':>9s}")
     results = {}
@@ -258,11 +276,14 @@ def main() -> None:
             if parts == "image+sensor":
                 print(f"  {label:40s} {r['sim_s_per_s'] / he_rate:6.1f}x highway-fast-v0")
 
+
+def length_table(step_length_s: float, args: argparse.Namespace) -> None:
     print(f"\ncost against road length (image+sensor, {SCENARIO}'s traffic, road filled)")
-    print(f"{'road km':>8s} {'whole road':>11s} {'window':>8s}   decisions/s")
+    print(f"{'road km':>8s} {'whole road':>11s} {'window':>8s}   decisions/s"
+          f"{'reset ms, whole / window':>30s}")
     with tempfile.TemporaryDirectory() as tmp:
         roads = road_scenarios(Path(tmp), args.lengths_km)
-        fast = {"episode": {"step_length_s": shipped.step_length_s, "reset": "warm_state",
+        fast = {"episode": {"step_length_s": step_length_s, "reset": "warm_state",
                             "warm_states": 4}}
         rates: dict[str, list[float]] = {"whole road": [], "window 300/600 m": []}
         for km, path in roads.items():
@@ -272,16 +293,12 @@ def main() -> None:
                                  args.decisions)
             rates["whole road"].append(whole["decisions_per_s"])
             rates["window 300/600 m"].append(windowed["decisions_per_s"])
-            print(f"{km:8g} {whole['decisions_per_s']:11.0f} {windowed['decisions_per_s']:8.0f}")
+            print(f"{km:8g} {whole['decisions_per_s']:11.0f} {windowed['decisions_per_s']:8.0f}"
+                  f"{whole['reset_ms']:24.1f} / {windowed['reset_ms']:.1f}")
     w = rates["window 300/600 m"]
     print(f"window: {args.lengths_km[-1]:g} km at {w[-1] / w[0]:.0%} of {args.lengths_km[0]:g} km")
     plot(args.lengths_km, rates, args.plot)
     print(f"plot: {args.plot}")
-
-    print("\nper decision (µs), as shipped, image+sensor")
-    runs = [breakdown({}, args.decisions // 3, s) for s in range(args.repeats)]
-    for name in runs[0]:
-        print(f"  {name:32s} {statistics.median(r.get(name, 0.0) for r in runs):9.0f}")
 
 
 if __name__ == "__main__":

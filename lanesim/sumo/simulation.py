@@ -44,9 +44,8 @@ _TYPE, _ROAD_ID, _LANE_ID, _LANE_INDEX, _LANE_POSITION = 0x4F, 0x50, 0x51, 0x52,
 _DISTANCE, _LATERAL_LANE_POSITION, _LEADER = 0x84, 0xB8, 0x68
 _CMD_GET_VEHICLE_VARIABLE = 0xA4
 
-#: What changes from step to step; a neighbour's length, width and type are
-#: read once when it first comes into range (SUMO would fill them at every step).
-_NEIGHBOUR_VARS = [_POSITION, _ANGLE, _SPEED, _LANE_INDEX, _ROAD_ID, _LANE_POSITION]
+_NEIGHBOUR_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID,
+                   _LANE_POSITION, _TYPE]
 _EGO_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID, _LANE_ID,
              _LANE_POSITION, _LATERAL_LANE_POSITION, _DISTANCE]
 
@@ -300,7 +299,6 @@ class Simulation:
             raise SumoError("ego", f"SUMO could not insert the ego within {max_wait_s:g} s",
                             "lower the traffic density or move the ego's depart position")
         self._ego_id = ego_id
-        self._shapes: dict[str, tuple[float, float, str]] = {}
         api.vehicle.subscribe(ego_id, _EGO_VARS)
         api.vehicle.subscribeLeader(ego_id, context_range_m)
         api.vehicle.subscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE, context_range_m,
@@ -357,32 +355,7 @@ class Simulation:
         )
         context = api.vehicle.getContextSubscriptionResults(ego_id) or {}
         context.pop(ego_id, None)
-        return Snapshot(time_s, ego, self._neighbours(context), collisions, teleported,
-                        arrived)
-
-    def _neighbours(self, context: dict) -> Neighbours:
-        if not context:
-            return Neighbours.empty()
-        ids = tuple(sorted(context))  # sorted: the same order on every run
-        shapes, vehicle = self._shapes, self.api.vehicle
-        rows, road_ids, type_ids = [], [], []
-        for vid in ids:
-            r = context[vid]
-            shape = shapes.get(vid)
-            if shape is None:
-                shape = shapes[vid] = (vehicle.getLength(vid), vehicle.getWidth(vid),
-                                       vehicle.getTypeID(vid))
-            x, y = r[_POSITION]
-            rows.append((x, y, r[_ANGLE], r[_SPEED], shape[0], shape[1], r[_LANE_POSITION],
-                         r[_LANE_INDEX]))
-            road_ids.append(r[_ROAD_ID])
-            type_ids.append(shape[2])
-        table = np.array(rows, dtype=float).T.copy()  # one row per quantity
-        return Neighbours(ids=ids, front_xy_m=np.ascontiguousarray(table[:2].T),
-                          angle_deg=table[2],
-                          speed_mps=table[3], length_m=table[4], width_m=table[5],
-                          lane_pos_m=table[6], lane_index=table[7].astype(int),
-                          road_ids=tuple(road_ids), type_ids=tuple(type_ids))
+        return Snapshot(time_s, ego, _neighbours(context), collisions, teleported, arrived)
 
 
 def _connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
@@ -420,3 +393,23 @@ def _close_quietly(api) -> None:
         api.close()
     except Exception:  # already gone (SUMO ended or crashed): nothing left to close
         pass
+
+
+def _neighbours(context: dict) -> Neighbours:
+    if not context:
+        return Neighbours.empty()
+    ids = tuple(sorted(context))  # sorted: the same order on every run
+    rows, road_ids, type_ids = [], [], []
+    for vid in ids:
+        r = context[vid]
+        x, y = r[_POSITION]
+        rows.append((x, y, r[_ANGLE], r[_SPEED], r[_LENGTH], r[_WIDTH], r[_LANE_POSITION],
+                     r[_LANE_INDEX]))
+        road_ids.append(r[_ROAD_ID])
+        type_ids.append(r[_TYPE])
+    table = np.array(rows, dtype=float).T.copy()  # one row per quantity
+    return Neighbours(ids=ids, front_xy_m=np.ascontiguousarray(table[:2].T),
+                      angle_deg=table[2],
+                      speed_mps=table[3], length_m=table[4], width_m=table[5],
+                      lane_pos_m=table[6], lane_index=table[7].astype(int),
+                      road_ids=tuple(road_ids), type_ids=tuple(type_ids))

@@ -57,7 +57,8 @@ def test_a_state_built_by_one_env_is_loaded_by_the_next():
     assert state.is_file()
 
 
-@pytest.mark.parametrize("damage", ["corrupt", "truncated", "stale record", "no record"])
+@pytest.mark.parametrize("damage", ["corrupt", "truncated", "stale record", "no record",
+                                    "bad ghost rows"])
 def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
     with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         expected = kpi_row(env, 4)
@@ -69,6 +70,11 @@ def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
             state.write_bytes(good.replace(b"<vehicle ", b"<vehicle speed=\"x\" ", 3))
         elif damage == "truncated":
             state.write_bytes(good[: len(good) // 2])
+        elif damage == "bad ghost rows":  # the window's vehicles left out of the state
+            meta = json.loads(record.read_text())
+            assert meta["ghosts"], "highway3/dense ships with the window: its states are trimmed"
+            meta["ghosts"][0][1] = "far away"
+            record.write_text(json.dumps(meta))
         elif damage == "stale record":
             meta = json.loads(record.read_text())
             meta["recipe"]["sumo"] = "0.0.0"
@@ -84,6 +90,27 @@ def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
             assert json.loads(record.read_text())["recipe"] == warm.recipe
         finally:
             fresh.close()
+
+
+def test_with_the_window_a_warm_state_holds_the_window_and_the_rest_are_ghosts():
+    full = {"warmup_s": 150.0}  # the road filled, as shipped
+    whole = overrides(traffic={**full, "window": {"behind_m": 0, "ahead_m": 0}})
+    with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=whole) as env:
+        kpi_row(env, 6)
+        road = body(env._warm_states.state_path(env._warm_states.slot(6)).read_bytes())
+    with HighwayEnv("highway3/dense", ego_driver="sumo",
+                    overrides=overrides(traffic=full)) as env:
+        env.reset(seed=6)
+        warm = env._warm_states
+        trimmed = body(warm.state_path(warm.slot(6)).read_bytes())
+        record = json.loads((warm.folder / f"slot{warm.slot(6):04d}.json").read_text())
+        ghosts = len(env._window._ghosts)
+    assert warm.recipe["trim"]["behind_m"] == 300 and warm.recipe["trim"]["ahead_m"] == 600
+    kept, everyone = trimmed.count(b"<vehicle "), road.count(b"<vehicle ")
+    # The same warm-up (slot seed), most of the road taken out before saving.
+    assert 0 < kept < everyone / 2
+    assert kept + len(record["ghosts"]) <= everyone  # none made up (flows may wait)
+    assert ghosts >= len(record["ghosts"]) // 2  # back as ghosts (far ones dropped)
 
 
 @pytest.mark.parametrize("interval, step", [(0.15, 0.1), (0.75, 0.5), (0.5, 0.3), (0.2, 0.5)])
