@@ -3,7 +3,10 @@
 With ``[traffic] window = { behind_m, ahead_m }`` the episode starts from the
 whole road's warmed-up traffic as usual, and then SUMO keeps only the vehicles
 between ``behind_m`` behind and ``ahead_m`` ahead of the ego, measured along
-the ego's route. A vehicle that leaves that stretch is not forgotten: it is
+the ego's route. (With warm-state resets the saved state already holds only
+the window around the ego's start, plus ``TRIM_MARGIN_M``: :meth:`TrafficWindow.trim`
+takes the rest out before it is saved, and they start the episode as ghosts.)
+A vehicle that leaves that stretch is not forgotten: it is
 taken out of SUMO and becomes a *ghost* that goes on at the speed it had, along
 its own route (a ghost on an on-ramp goes on along the ramp). A ghost whose
 position comes back inside the window — the ego caught up with a slower one
