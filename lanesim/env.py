@@ -78,8 +78,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import shutil
-import tempfile
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -91,6 +89,7 @@ from gymnasium import spaces
 
 import lanesim
 from lanesim.actions import LANE_DIRECTION, Action, EgoDriver, action_mask, parse_action
+from lanesim.episode_start import TrafficStart
 from lanesim.errors import LanesimError
 from lanesim.highway_observations import RoadFrame, highway_parts
 from lanesim.hud import HudState, draw_hud
@@ -102,9 +101,8 @@ from lanesim.render import BirdsEyeRenderer, RenderOptions, gray, observation_re
 from lanesim.rewards import TERMS, DecisionOutcome, reward_terms
 from lanesim.scenario import Scenario, load_scenario
 from lanesim.sensor import RaySensor
-from lanesim.sumo import EgoState, Simulation, Snapshot, SumoConfig, sumo_version
-from lanesim.traffic import EGO_TYPE_ID, ego_route, write_route_file
-from lanesim.warmstate import Trim, WarmStates
+from lanesim.sumo import EgoState, Simulation, Snapshot, sumo_version
+from lanesim.traffic import EGO_TYPE_ID, ego_route
 from lanesim.window import RouteCoordinates, TrafficWindow
 
 EGO_ID = "ego"
@@ -174,12 +172,10 @@ class HighwayEnv(gym.Env):
                               for lane in e.lanes}
         self._lane_width_m.update({lane.id: lane.width_m for lane in self.network.internal_lanes})
         self._sim = Simulation(backend=backend, gui=gui)
-        self._folder: Path | None = None
-        self._route_file: Path | None = None
-        self._warm_states: WarmStates | None = None
         self._window = (TrafficWindow(self.network, RouteCoordinates(self.network, self.route),
                                       sc.window, keep_out_m=obs.reach_m + 20.0)
                         if sc.window is not None else None)
+        self._traffic = TrafficStart(sc, self.network, self.route, self._window)
         self._snap: Snapshot | None = None
         self._ego: EgoState | None = None
         self._frame: np.ndarray | None = None
@@ -194,14 +190,7 @@ class HighwayEnv(gym.Env):
         self.sumo_seed = int(seed) % SUMO_SEED_RANGE if seed is not None else int(
             self.np_random.integers(0, SUMO_SEED_RANGE))
         self._wall_start = time.perf_counter()
-        ghosts = None
-        if sc.reset_mode == "warm_state":
-            ghosts = self._warm_pool().start(self._sim, self.sumo_seed)
-        else:
-            self._sim.start(self._sumo_config(self.sumo_seed, None))
-            warmup_steps = round(sc.traffic.warmup_s / sc.step_length_s)
-            if warmup_steps:
-                self._sim.advance(warmup_steps)
+        ghosts = self._traffic.begin(self._sim, self.sumo_seed)
         first_edge = self.network.edges[self.route[0]]
         if sc.ego.start_lane == "random":
             lane = int(self.np_random.integers(0, first_edge.lane_count))
@@ -211,7 +200,7 @@ class HighwayEnv(gym.Env):
                 raise LanesimError(str(sc.source or sc.name),
                                    f"ego.start_lane = {lane} but edge '{first_edge.id}' has "
                                    f"{first_edge.lane_count} lanes", "use a smaller index")
-        depart = self._depart_m(first_edge)
+        depart = self._traffic.depart_m(first_edge)
         snap = self._sim.add_ego(EGO_ID, self.route, EGO_TYPE_ID, lane, depart,
                                  context_range_m=max(sc.observation.reach_m, 100.0))
         self._sim.set_control(self.ego_driver.control_mode(sc.ego.safety))
@@ -345,39 +334,7 @@ class HighwayEnv(gym.Env):
         Leaves SUMO stopped or at a finished warm-up: call ``reset`` next.
         """
         self._done = True
-        return self._warm_pool().warm(self._sim, seeds)
-
-    def _warm_pool(self) -> WarmStates:
-        if self._warm_states is None:
-            trim = None
-            if self._window is not None:  # states hold only the window at the ego's start
-                first = self.network.edges[self.route[0]]
-                centre = self._window.coords.s(first.id, self._depart_m(first)) or 0.0
-                trim = Trim(lambda sim: self._window.trim(sim, centre),
-                            self._window.trim_recipe(centre))
-            self._warm_states = WarmStates(self.scenario, self._routes(), self._sumo_config,
-                                           trim=trim)
-        return self._warm_states
-
-    def _depart_m(self, first_edge) -> float:
-        return min(self.scenario.ego.depart_pos_m, first_edge.length_m - 1.0)
-
-    def _routes(self) -> Path:
-        if self._route_file is None:
-            self._folder = Path(tempfile.mkdtemp(prefix="lanesim-"))
-            self._route_file = write_route_file(self.scenario, self.network, self._folder)
-        return self._route_file
-
-    def _sumo_config(self, seed: int, load_state: Path | None) -> SumoConfig:
-        sc = self.scenario
-        return SumoConfig(
-            net_file=sc.network_file, route_files=(self._routes(),), seed=seed,
-            step_length_s=sc.step_length_s,
-            lane_change_duration_s=sc.episode.lane_change_duration_s,
-            time_to_teleport_s=sc.episode.time_to_teleport_s, load_state=load_state,
-            # The window puts vehicles back anywhere on an edge: one vehicle waiting
-            # to enter at the edge's start must not hold up the others (SUMO's default).
-            extra_args=("--eager-insert", "true") if self._window is not None else ())
+        return self._traffic.pool().warm(self._sim, seeds)
 
     def _observation_image(self, view: DecisionView) -> np.ndarray:
         return gray(self._image_renderer.render(view.ego, view.snapshot.neighbours))
@@ -479,10 +436,7 @@ class HighwayEnv(gym.Env):
 
     def close(self) -> None:
         self._sim.close()
-        if self._folder is not None:
-            shutil.rmtree(self._folder, ignore_errors=True)
-            self._folder = self._route_file = None
-            self._warm_states = None
+        self._traffic.close()
         self._done = True
 
 

@@ -51,7 +51,7 @@ def test_warm_state_reset_repeats_per_seed_and_differs_across_seeds():
 def test_a_state_built_by_one_env_is_loaded_by_the_next():
     with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         row = kpi_row(env, 8)
-        state = env._warm_states.state_path(env._warm_states.slot(8))
+        state = env._traffic.warm_states.state_path(env._traffic.warm_states.slot(8))
     with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as fresh:
         assert kpi_row(fresh, 8) == row  # built by one env, loaded by the next
     assert state.is_file()
@@ -62,7 +62,7 @@ def test_a_state_built_by_one_env_is_loaded_by_the_next():
 def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
     with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         expected = kpi_row(env, 4)
-        warm = env._warm_states
+        warm = env._traffic.warm_states
         slot = warm.slot(4)
         state, record = warm.state_path(slot), warm.folder / f"slot{slot:04d}.json"
         good = state.read_bytes()
@@ -97,11 +97,12 @@ def test_with_the_window_a_warm_state_holds_the_window_and_the_rest_are_ghosts()
     whole = overrides(traffic={**full, "window": {"behind_m": 0, "ahead_m": 0}})
     with HighwayEnv("highway3/dense", ego_driver="sumo", overrides=whole) as env:
         kpi_row(env, 6)
-        road = body(env._warm_states.state_path(env._warm_states.slot(6)).read_bytes())
+        pool = env._traffic.warm_states
+        road = body(pool.state_path(pool.slot(6)).read_bytes())
     with HighwayEnv("highway3/dense", ego_driver="sumo",
                     overrides=overrides(traffic=full)) as env:
         env.reset(seed=6)
-        warm = env._warm_states
+        warm = env._traffic.warm_states
         trimmed = body(warm.state_path(warm.slot(6)).read_bytes())
         record = json.loads((warm.folder / f"slot{warm.slot(6):04d}.json").read_text())
         ghosts = len(env._window._ghosts)
