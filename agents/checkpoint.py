@@ -125,7 +125,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 
 def checkpoint_config(state: dict) -> DQNConfig:
     """The run's :class:`~agents.dqn_config.DQNConfig`, checked by its rules; a checkpoint
-    from before the compact network's revisions were numbered holds revision 1."""
+    from before the compact network's revisions were numbered holds revision 1, one from
+    before the pipelined learner updated inline."""
     where = state.get("path", "checkpoint")
     fields = {f.name for f in dataclasses.fields(DQNConfig)}
     config = dict(state["config"])
@@ -134,6 +135,7 @@ def checkpoint_config(state: dict) -> DQNConfig:
         raise LanesimError(where, f"config has unknown keys {', '.join(unknown)}",
                            "it was written by a newer lanesim; update lanesim")
     config.setdefault("net_version", 1)
+    config.setdefault("learner_lag", 0)  # before the pipelined learner: updates inline
     try:
         return DQNConfig(**config)
     except LanesimError as err:  # named after the file, not the 'train' command

@@ -46,6 +46,7 @@ from torch import nn
 
 from agents.checkpoint import CHECKPOINT_NAME, load_policy, space_signature
 from agents.dqn_config import DQNConfig
+from agents.pipeline import LearnerThread
 from agents.replay import ReplayMemory
 from agents.shield import SafetyShield, ShieldConfig, shielded
 from agents.training import Run, TrainingLog, resolve_config, restore
@@ -278,7 +279,9 @@ def make_env(scenario: str, overrides: dict, worker: bool = False):
 
 
 def make_vector_env(cfg: DQNConfig, num_envs: int) -> gym.vector.VectorEnv:
-    parallel = num_envs > 1
+    """The envs in worker processes, or one in this process when nothing runs beside it
+    (one env and the learner inline)."""
+    parallel = num_envs > 1 or cfg.learner_lag > 0
     fns = [make_env(cfg.scenario, scenario_overrides(cfg), worker=parallel)
            for _ in range(num_envs)]
     if parallel:
@@ -294,7 +297,7 @@ def learner_threads(cfg: DQNConfig) -> int:
     """
     if cfg.torch_threads:
         return cfg.torch_threads
-    workers = cfg.num_envs if cfg.num_envs > 1 else 0
+    workers = cfg.num_envs if cfg.num_envs > 1 or cfg.learner_lag else 0
     return max(1, (os.cpu_count() or 1) - workers)
 
 
@@ -388,6 +391,7 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
 
     cfg = resolve_config(cfg, out, resume, init_from)
     envs = make_vector_env(cfg, cfg.num_envs)
+    pipe: LearnerThread | None = None
     try:
         run = start_run(cfg, out, envs.single_observation_space,
                         int(envs.single_action_space.n), resume, init_from, log)
@@ -399,18 +403,31 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
         collector = Collector(envs, memory, run.rng, make_shield(cfg))
         collector.reset([cfg.seed * 1000 + run.episode + k for k in range(cfg.num_envs)])
         loss, epsilon = math.nan, 1.0
+        pipe = (LearnerThread(run, cfg.learner_lag, lambda: make_network(
+            cfg, run.signature, run.n_actions)) if cfg.learner_lag else None)
 
         def learn() -> None:  # runs while the env workers simulate a step
             nonlocal loss
+            if pipe is not None:
+                pipe.schedule(memory, cfg.num_envs)
+                return
             new_loss = run.maybe_update(memory, cfg.num_envs)
             loss = loss if new_loss is None else new_loss
+
+        def acting_net() -> nn.Module:
+            nonlocal loss
+            if pipe is None:
+                return run.learner.online
+            net = pipe.acting_net()
+            loss = pipe.loss
+            return net
 
         run.start_clock()
         bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
                    desc="Observing" if run.observing else "Training")
         while run.step < cfg.total_steps:
             epsilon = 1.0 if run.observing else linear_epsilon(cfg, run.step)
-            finished = collector.step(run.learner.online, epsilon, while_stepping=learn)
+            finished = collector.step(acting_net(), epsilon, while_stepping=learn)
             bar.update(cfg.num_envs)
             if not run.observing:
                 bar.set_description("Training")
@@ -419,12 +436,18 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
                 bar.set_postfix(speed_kmh=f"{finished[-1]['avg_speed_kmh']:.1f}",
                                 eps=f"{epsilon:.2f}")
             if run.step % cfg.checkpoint_every < cfg.num_envs:
+                if pipe is not None:
+                    pipe.drain()
                 run.checkpoint(epsilon)
             if on_step is not None:
                 on_step(run)
         bar.close()
+        if pipe is not None:
+            pipe.drain()
         ckpt = run.checkpoint(epsilon)
     finally:
+        if pipe is not None:
+            pipe.close()
         envs.close()
     finish(cfg, ckpt, tlog, run, log)
     return ckpt

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import cv2
 import numpy as np
 
 
@@ -97,24 +98,26 @@ class ReplayMemory:
     def _stacked(self, key: str, stream: np.ndarray, index: np.ndarray) -> np.ndarray:
         depth = self.stack[key]
         frames = self.frames[key]
-        # Images are stacked frame-last in memory and handed out as a (N, stack, H, W)
-        # view of that: the channels-last layout the convolutions run in, without a
-        # transposing copy of each batch.
-        images = frames.ndim == 4
-        out = np.empty((len(index), *frames.shape[2:], depth) if images
-                       else (len(index), depth, *frames.shape[2:]), frames.dtype)
-        layers = np.moveaxis(out, -1, 1) if images else out
+        layers: list[np.ndarray] = []  # newest first
         idx = index.copy()
         started = np.zeros(len(index), bool)  # reached this episode's first frame
-        for k in range(depth - 1, -1, -1):
-            layers[:, k] = frames[stream, idx]
+        for _ in range(depth):
+            layers.append(frames[stream, idx])
             started |= self.first[stream, idx]
             back = (idx - 1) % self.size
             # Before an episode's first frame, or where older frames were overwritten
             # (``idx`` is the oldest slot, the cursor), the stack repeats that frame.
             blocked = started | ~self.written[stream, back] | (idx == self.cursor[stream])
             idx = np.where(blocked, idx, back)
-        return layers
+        layers.reverse()
+        if frames.ndim == 3:  # sensor rays: (N, stack, rays)
+            return np.stack(layers, axis=1)
+        # Images are stacked frame-last (OpenCV interleaves the frames: ~2x numpy's
+        # strided copy) and handed out as a (N, stack, H, W) view of that: the
+        # channels-last layout the convolutions run in, without a transposing copy.
+        n, h, w = layers[0].shape
+        out = cv2.merge([layer.reshape(n * h, w) for layer in layers]).reshape(n, h, w, depth)
+        return np.moveaxis(out, -1, 1)
 
     def _obs(self, stream: np.ndarray, index: np.ndarray) -> dict[str, np.ndarray]:
         obs = {}

@@ -79,19 +79,27 @@ class Run:
         return save_checkpoint(self.ckpt_path, self.learner, self.cfg, self.signature,
                                self.step, self.episode, epsilon, self.rng, self.n_actions)
 
-    def maybe_update(self, memory: ReplayMemory, new_steps: int) -> float | None:
-        """The learner's share of work for ``new_steps`` env steps: updates, target copies."""
-        loss = None
+    def plan(self, memory: ReplayMemory, new_steps: int) -> tuple[int, bool]:
+        """Count ``new_steps`` env steps; the updates now due, and whether a target copy
+        follows them (the same schedule inline and in :mod:`agents.pipeline`)."""
         cfg = self.cfg
         before, self.step = self.step, self.step + new_steps
         if self.step < self.observe_until:
-            return None
+            return 0, False
         updates = self.step // cfg.train_frequency - max(before, self.observe_until) \
             // cfg.train_frequency
-        for _ in range(updates if memory.count >= cfg.batch_size else 0):
-            loss = self.learner.update(memory.sample(cfg.batch_size, self.rng, gamma=cfg.gamma,
-                                                      n_step=cfg.n_step))
-        if self.step // cfg.target_update_steps > before // cfg.target_update_steps:
+        sync = self.step // cfg.target_update_steps > before // cfg.target_update_steps
+        return (updates if memory.count >= cfg.batch_size else 0), sync
+
+    def maybe_update(self, memory: ReplayMemory, new_steps: int) -> float | None:
+        """The learner's share of work for ``new_steps`` env steps, done now."""
+        loss = None
+        updates, sync = self.plan(memory, new_steps)
+        for _ in range(updates):
+            loss = self.learner.update(memory.sample(self.cfg.batch_size, self.rng,
+                                                      gamma=self.cfg.gamma,
+                                                      n_step=self.cfg.n_step))
+        if sync:
             self.learner.sync_target()
         return loss
 

@@ -9,7 +9,10 @@ Two tables on ``highway3/dense`` (resets included, rates over the timed steps):
    the libraries' default thread pools (as before).
 2. **Training** — :func:`agents.dqn.train` with the default replay ratio (one
    update of batch 32 every 4 env steps) for ``--steps`` steps after a 500-step
-   observing phase; env steps/s and updates/s of the training phase only.
+   observing phase, with 1 and 2 envs, the learner inline (``learner_lag = 0``:
+   updates between env steps, one env in-process) and in its thread
+   (:mod:`agents.pipeline`, the default lag; envs in worker processes); env steps/s
+   and updates/s of the training phase only.
 
 Each cell is the median of ``--repeats`` runs. Run:
 ``.venv/bin/python tools/bench_train.py [--steps 2000 --collect-steps 600 --repeats 3]``.
@@ -70,12 +73,13 @@ def collect_rate(obs: str, how: str, steps: int, seed: int) -> float:
         envs.close()
 
 
-def train_rate(obs: str, num_envs: int, steps: int, seed: int) -> tuple[float, float]:
+def train_rate(obs: str, num_envs: int, lag: int, steps: int,
+               seed: int) -> tuple[float, float]:
     """Env steps/s and updates/s of the training phase (observing excluded)."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = DQNConfig(obs=obs, num_envs=num_envs, total_steps=steps + 500,
                         learning_starts=500, buffer_size=20_000, test_episodes=0,
-                        checkpoint_every=10**9, seed=seed)
+                        checkpoint_every=10**9, seed=seed, learner_lag=lag)
         marks: list[tuple[float, int, int]] = []
         train(cfg, Path(tmp), quiet=True, log=lambda *_: None,
               on_step=lambda run: marks.append((time.perf_counter(), run.step,
@@ -112,18 +116,20 @@ def main() -> None:
     if args.skip_training:
         return
     print(f"\ntraining ({args.steps} steps after 500 observing, 1 update / 4 steps, batch 32)")
-    print(f"| {'inputs':12s} | {'envs':>4s} | {'env steps/s':>11s} | {'updates/s':>9s} | "
-          f"{'vs 1 env':>8s} |")
-    print(f"|{'-' * 14}|{'-' * 6}|{'-' * 13}|{'-' * 11}|{'-' * 10}|")
+    print(f"| {'inputs':12s} | {'envs':>4s} | {'learner':22s} | {'env steps/s':>11s} | "
+          f"{'updates/s':>9s} | {'vs first':>8s} |")
+    print(f"|{'-' * 14}|{'-' * 6}|{'-' * 24}|{'-' * 13}|{'-' * 11}|{'-' * 10}|")
     for inputs, obs in INPUTS.items():
-        one = None
+        first = None
         for num_envs in (1, 2):
-            runs = [train_rate(obs, num_envs, args.steps, seed)
-                    for seed in range(1, args.repeats + 1)]
-            sps, ups = median([r[0] for r in runs]), median([r[1] for r in runs])
-            one = one or sps
-            print(f"| {inputs:12s} | {num_envs:4d} | {sps:11.0f} | {ups:9.1f} | "
-                  f"{sps / one:7.2f}× |", flush=True)
+            for lag in (0, DQNConfig().learner_lag):
+                runs = [train_rate(obs, num_envs, lag, args.steps, seed)
+                        for seed in range(1, args.repeats + 1)]
+                sps, ups = median([r[0] for r in runs]), median([r[1] for r in runs])
+                first = first or sps
+                learner = "inline" if lag == 0 else f"thread, lag {lag}"
+                print(f"| {inputs:12s} | {num_envs:4d} | {learner:22s} | {sps:11.0f} | "
+                      f"{ups:9.1f} | {sps / first:7.2f}× |", flush=True)
 
 
 if __name__ == "__main__":

@@ -193,10 +193,12 @@ def test_two_env_processes_train_while_the_learner_updates(tmp_path, tiny_scenar
     assert set(log["actor"]) == {0, 1}
 
 
-def test_the_same_config_and_seed_train_the_same_weights(tmp_path, tiny_scenario):
+@pytest.mark.parametrize("lag", [0, 8], ids=["inline learner", "learner thread"])
+def test_the_same_config_and_seed_train_the_same_weights(tmp_path, tiny_scenario, lag):
     """Seeded before the networks are made: two runs of one config are identical, and
-    another seed gives other weights."""
-    cfg = config(tiny_scenario, "sensor", steps=120)
+    another seed gives other weights — also with the learner in its own thread, whose
+    timing differs from run to run."""
+    cfg = dataclasses.replace(config(tiny_scenario, "sensor", steps=120), learner_lag=lag)
     runs = [load_checkpoint(train(c, tmp_path / name, quiet=True, log=lambda *_: None))
             for name, c in (("a", cfg), ("b", cfg),
                             ("c", dataclasses.replace(cfg, seed=4)))]
@@ -204,3 +206,31 @@ def test_the_same_config_and_seed_train_the_same_weights(tmp_path, tiny_scenario
     assert runs[0]["updates"] > 0
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_the_learner_thread_runs_the_inline_schedule(tmp_path, tiny_scenario):
+    """With every action random (ε = 1 throughout) nothing depends on the acting
+    weights, so the thread must do exactly the inline trainer's work: the same
+    batches, updates and target copies, in the same order — the same weights."""
+    cfg = dataclasses.replace(config(tiny_scenario, "both", steps=140), epsilon_start=1.0,
+                              epsilon_end=1.0)
+    inline, threaded = (
+        load_checkpoint(train(dataclasses.replace(cfg, learner_lag=lag), tmp_path / str(lag),
+                              quiet=True, log=lambda *_: None)) for lag in (0, 8))
+    assert inline["updates"] == threaded["updates"] == (140 - 60) // 4
+    for net in ("online", "target"):
+        assert all(torch.equal(inline[net][k], threaded[net][k]) for k in inline[net])
+
+
+def test_a_failing_learner_thread_stops_training_with_its_error(tmp_path, tiny_scenario,
+                                                                monkeypatch):
+    from agents import dqn
+
+    def broken(self, batch):
+        raise FloatingPointError("loss is nan")
+
+    monkeypatch.setattr(dqn.Learner, "update", broken)
+    with pytest.raises(RuntimeError, match="learner thread failed") as err:
+        train(config(tiny_scenario, "sensor", steps=200), tmp_path, quiet=True,
+              log=lambda *_: None)
+    assert isinstance(err.value.__cause__, FloatingPointError)
