@@ -71,10 +71,11 @@ class DQNConfig:
                               "the original (16c8s4-32c4s2 convs, 256 wide), 2 leaner (8c4s4-"
                               "16c3s2 convs, 128 wide; 2-3x cheaper updates); checkpoints "
                               "without it are 1")
-    learner_lag: int = option(8, min=0, max=10_000, doc="0: updates run between env steps; "
-                              "N: they run in a thread while the envs step in worker "
-                              "processes, and the envs act with weights N to N+3 updates old "
-                              "(same replay ratio, same result every run; agents.pipeline)")
+    learner_lag: int = option(0, min=0, max=10_000, doc="0: updates run between env steps; "
+                              "N (8 was measured): they run in a thread while the envs step "
+                              "in worker processes, and the envs act with weights N to N+3 "
+                              "updates old (same replay ratio, same result every run; "
+                              "agents.pipeline)")
     torch_threads: int = option(1, min=0, doc="learner's torch threads; 0: the cores the env "
                                 "processes leave free. 2 threads were 1.45x faster on an idle "
                                 "2-core machine but 5-10x slower on a busy one")

@@ -1,10 +1,11 @@
 """The learner in a thread beside the env steps: same replay ratio, same result every run.
 
-The single-process trainer runs its updates between env steps: an image + sensor
-update (~16 ms) every 4 steps leaves the env idle for most of that time, and the
-env leaves the learner idle while it steps. With ``learner_lag`` > 0 the two
-overlap: the envs step in worker processes, the main thread collects, and a
-learner thread (torch runs its kernels without Python's lock) does the updates.
+The single-process trainer runs its updates between env steps (``learner_lag``
+= 0, the default): an image + sensor update (~16 ms) every 4 steps leaves the env
+idle for most of that time, and the env leaves the learner idle while it steps.
+With ``learner_lag`` > 0 the two overlap: the envs step in worker processes, the
+main thread collects, and a learner thread (torch runs its kernels without
+Python's lock) does the updates.
 
 What happens is fixed by the seed, never by timing:
 
@@ -35,6 +36,9 @@ from agents.replay import ReplayMemory
 
 #: Updates between two copies of the weights for acting (16 env steps at the default ratio).
 PUBLISH_EVERY = 4
+#: The lag the benchmarks and ``tools/lag_study.py`` measured (``learner_lag`` is 0 by
+#: default: the thread is not yet shown to learn as well as inline updates).
+MEASURED_LAG = 8
 
 
 class LearnerThread:

@@ -10,8 +10,8 @@ Two tables on ``highway3/dense`` (resets included, rates over the timed steps):
 2. **Training** — :func:`agents.dqn.train` with the default replay ratio (one
    update of batch 32 every 4 env steps) for ``--steps`` steps after a 500-step
    observing phase, with 1 and 2 envs, the learner inline (``learner_lag = 0``:
-   updates between env steps, one env in-process) and in its thread
-   (:mod:`agents.pipeline`, the default lag; envs in worker processes); env steps/s
+   updates between env steps, one env in-process; the default) and in its
+   thread (:mod:`agents.pipeline`, ``learner_lag = 8``; envs in worker processes); env steps/s
    and updates/s of the training phase only.
 
 Each cell is the median of ``--repeats`` runs. Run:
@@ -40,6 +40,7 @@ from agents.dqn import (
     scenario_overrides,
     train,
 )
+from agents.pipeline import MEASURED_LAG
 from agents.replay import ReplayMemory
 
 INPUTS = {"image+sensor": "both", "sensor": "sensor"}
@@ -122,7 +123,7 @@ def main() -> None:
     for inputs, obs in INPUTS.items():
         first = None
         for num_envs in (1, 2):
-            for lag in (0, DQNConfig().learner_lag):
+            for lag in (0, MEASURED_LAG):
                 runs = [train_rate(obs, num_envs, lag, args.steps, seed)
                         for seed in range(1, args.repeats + 1)]
                 sps, ups = median([r[0] for r in runs]), median([r[1] for r in runs])

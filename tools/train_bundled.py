@@ -33,7 +33,7 @@ GUARDED = DQNConfig(
     train_frequency=4, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
     target_update_steps=2_000, epsilon_start=1.0, epsilon_end=0.05,
     epsilon_fraction=0.4, checkpoint_every=10_000, test_episodes=2, safety="sumo",
-    net_version=1)
+    net_version=1, learner_lag=0)  # as trained: revision 1, updates between env steps
 SAFE = dataclasses.replace(
     GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
     epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)

@@ -231,6 +231,6 @@ def test_a_failing_learner_thread_stops_training_with_its_error(tmp_path, tiny_s
 
     monkeypatch.setattr(dqn.Learner, "update", broken)
     with pytest.raises(RuntimeError, match="learner thread failed") as err:
-        train(config(tiny_scenario, "sensor", steps=200), tmp_path, quiet=True,
-              log=lambda *_: None)
+        train(dataclasses.replace(config(tiny_scenario, "sensor", steps=200), learner_lag=8),
+              tmp_path, quiet=True, log=lambda *_: None)
     assert isinstance(err.value.__cause__, FloatingPointError)
