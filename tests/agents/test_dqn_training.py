@@ -234,3 +234,18 @@ def test_a_failing_learner_thread_stops_training_with_its_error(tmp_path, tiny_s
         train(dataclasses.replace(config(tiny_scenario, "sensor", steps=200), learner_lag=8),
               tmp_path, quiet=True, log=lambda *_: None)
     assert isinstance(err.value.__cause__, FloatingPointError)
+
+
+def test_a_run_with_the_learner_thread_resumes_as_an_inline_one_does(tmp_path, tiny_scenario):
+    """Stopped between two publications of the acting weights (10 updates) and resumed:
+    the same refill, the same updates as inline."""
+    counts = {}
+    for lag in (0, 8):
+        cfg = dataclasses.replace(config(tiny_scenario, "sensor", steps=102), learner_lag=lag)
+        train(cfg, tmp_path / str(lag), quiet=True, log=lambda *_: None)
+        assert load_checkpoint(tmp_path / str(lag))["updates"] == 10
+        train(dataclasses.replace(cfg, total_steps=170), tmp_path / str(lag), resume=True,
+              quiet=True, log=lambda *_: None)
+        state = load_checkpoint(tmp_path / str(lag))
+        counts[lag] = (state["step"], state["updates"])
+    assert counts[8] == counts[0] and counts[0][0] == 170 and counts[0][1] > 10
