@@ -46,7 +46,7 @@ from torch import nn
 
 from agents.checkpoint import CHECKPOINT_NAME, load_policy, space_signature
 from agents.dqn_config import DQNConfig
-from agents.pipeline import LearnerThread
+from agents.pipeline import Learning, start_learning
 from agents.replay import ReplayMemory
 from agents.shield import SafetyShield, ShieldConfig, shielded
 from agents.training import Run, TrainingLog, resolve_config, restore
@@ -391,7 +391,7 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
 
     cfg = resolve_config(cfg, out, resume, init_from)
     envs = make_vector_env(cfg, cfg.num_envs)
-    pipe: LearnerThread | None = None
+    learning: Learning | None = None
     try:
         run = start_run(cfg, out, envs.single_observation_space,
                         int(envs.single_action_space.n), resume, init_from, log)
@@ -402,52 +402,34 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
             f"{cfg.buffer_size} transitions")
         collector = Collector(envs, memory, run.rng, make_shield(cfg))
         collector.reset([cfg.seed * 1000 + run.episode + k for k in range(cfg.num_envs)])
-        loss, epsilon = math.nan, 1.0
-        pipe = (LearnerThread(run, cfg.learner_lag, lambda: make_network(
-            cfg, run.signature, run.n_actions)) if cfg.learner_lag else None)
-
-        def learn() -> None:  # runs while the env workers simulate a step
-            nonlocal loss
-            if pipe is not None:
-                pipe.schedule(memory, cfg.num_envs)
-                return
-            new_loss = run.maybe_update(memory, cfg.num_envs)
-            loss = loss if new_loss is None else new_loss
-
-        def acting_net() -> nn.Module:
-            nonlocal loss
-            if pipe is None:
-                return run.learner.online
-            net = pipe.acting_net()
-            loss = pipe.loss
-            return net
-
+        epsilon = 1.0
+        learning = start_learning(run, memory, cfg.num_envs, lambda: make_network(
+            cfg, run.signature, run.n_actions))
         run.start_clock()
         bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
                    desc="Observing" if run.observing else "Training")
         while run.step < cfg.total_steps:
             epsilon = 1.0 if run.observing else linear_epsilon(cfg, run.step)
-            finished = collector.step(acting_net(), epsilon, while_stepping=learn)
+            finished = collector.step(learning.acting_net(), epsilon,
+                                      while_stepping=learning.step_done)
             bar.update(cfg.num_envs)
             if not run.observing:
                 bar.set_description("Training")
-            run.log_episodes(tlog, finished, epsilon, loss)
+            run.log_episodes(tlog, finished, epsilon, learning.loss)
             if finished:
                 bar.set_postfix(speed_kmh=f"{finished[-1]['avg_speed_kmh']:.1f}",
                                 eps=f"{epsilon:.2f}")
             if run.step % cfg.checkpoint_every < cfg.num_envs:
-                if pipe is not None:
-                    pipe.drain()
+                learning.drain()
                 run.checkpoint(epsilon)
             if on_step is not None:
                 on_step(run)
         bar.close()
-        if pipe is not None:
-            pipe.drain()
+        learning.drain()
         ckpt = run.checkpoint(epsilon)
     finally:
-        if pipe is not None:
-            pipe.close()
+        if learning is not None:
+            learning.close()
         envs.close()
     finish(cfg, ckpt, tlog, run, log)
     return ckpt

@@ -41,11 +41,48 @@ PUBLISH_EVERY = 4
 MEASURED_LAG = 8
 
 
-class LearnerThread:
+class Learning:
+    """The learner's side of the training loop, inline (``learner_lag`` = 0).
+
+    After each step of the envs :meth:`step_done` does the updates due (and a
+    target copy); the envs act with the online network; ``loss`` is the latest.
+    """
+
+    def __init__(self, run, memory: ReplayMemory, new_steps: int) -> None:
+        self.run, self.memory, self.new_steps = run, memory, new_steps
+        self.loss = float("nan")
+
+    def step_done(self) -> None:
+        loss = self.run.maybe_update(self.memory, self.new_steps)
+        self.loss = self.loss if loss is None else loss
+
+    def acting_net(self) -> nn.Module:
+        return self.run.learner.online
+
+    def drain(self) -> None:
+        """Nothing is left to do: updates are done as they fall due."""
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+
+def start_learning(run, memory: ReplayMemory, new_steps: int, make_net) -> Learning:
+    """Inline learning, or the learner thread when ``run.cfg.learner_lag`` > 0;
+    ``new_steps`` env steps are taken per step of the envs, ``make_net()`` makes an
+    empty network of the run's shape (the thread's acting copy)."""
+    lag = run.cfg.learner_lag
+    if lag == 0:
+        return Learning(run, memory, new_steps)
+    return LearnerThread(run, memory, new_steps, lag, make_net)
+
+
+class LearnerThread(Learning):
     """Runs a :class:`~agents.training.Run`'s updates in order on a thread of its own."""
 
-    def __init__(self, run, lag: int, make_net) -> None:
-        self.run, self.lag = run, lag
+    def __init__(self, run, memory: ReplayMemory, new_steps: int, lag: int,
+                 make_net) -> None:
+        super().__init__(run, memory, new_steps)
+        self.lag = lag
         self.learner = run.learner
         self.acting: nn.Module = make_net()  # the weights the envs are driven with
         self.acting.load_state_dict(self.learner.online.state_dict())
@@ -54,7 +91,6 @@ class LearnerThread:
         self.finished = self.learner.updates  # updates the thread has done
         self.items_put = self.items_done = 0  # updates and target copies, queued and done
         self.published: dict[int, tuple[dict[str, torch.Tensor], float]] = {}
-        self.loss = float("nan")
         self.error: BaseException | None = None
         self.work: queue.SimpleQueue = queue.SimpleQueue()
         self.changed = threading.Condition()
@@ -63,12 +99,12 @@ class LearnerThread:
 
     # -- the main thread ----------------------------------------------------------
 
-    def schedule(self, memory: ReplayMemory, new_steps: int) -> None:
-        """The learner's share of ``new_steps`` env steps: sampled now, run in order."""
+    def step_done(self) -> None:
+        """The learner's share of the step: its batches sampled now, run in order."""
         cfg = self.run.cfg
-        updates, sync = self.run.plan(memory, new_steps)
-        items = [memory.sample(cfg.batch_size, self.run.rng, gamma=cfg.gamma,
-                               n_step=cfg.n_step) for _ in range(updates)]
+        updates, sync = self.run.plan(self.memory, self.new_steps)
+        items = [self.memory.sample(cfg.batch_size, self.run.rng, gamma=cfg.gamma,
+                                    n_step=cfg.n_step) for _ in range(updates)]
         items += ["sync"] if sync else []
         self.queued += updates
         self.items_put += len(items)
