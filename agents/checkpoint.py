@@ -55,7 +55,7 @@ def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
 
 def training_scenario(cfg):
     """The scenario ``cfg``'s run trains in: its file with the config's env settings."""
-    from agents.dqn import scenario_overrides
+    from agents.envs import scenario_overrides
     from lanesim.scenario import load_scenario
 
     return load_scenario(cfg.scenario, scenario_overrides(cfg))
@@ -209,7 +209,7 @@ def load_safe_policy(checkpoint: None, observation_space: gym.spaces.Dict | None
 def policy_overrides(checkpoint: str | None, bundled: str = "dqn") -> dict:
     """The env settings a checkpoint (or bundled model) was trained with: observation
     parts, and the ground its image covers."""
-    from agents.dqn import scenario_overrides
+    from agents.envs import scenario_overrides
 
     state = load_checkpoint(Path(checkpoint) if checkpoint else BUNDLED[bundled])
     observation = scenario_overrides(checkpoint_config(state))["observation"]

@@ -36,9 +36,9 @@ from agents.dqn import (
     linear_epsilon,
     make_network,
     make_shield,
-    make_vector_env,
     start_run,
 )
+from agents.envs import make_vector_env
 from agents.replay import ReplayMemory
 from agents.training import TrainingLog, resolve_config
 from lanesim.atomic import write_text

@@ -17,13 +17,14 @@ imports its replay buffer):
    an MLP on highway-env's kinematics table instead.
 3. :class:`Learner` — Double DQN with a target network, Huber loss, gradient
    clipping; also used by the distributed trainer, so the update exists once.
-4. :func:`train` — the loop: :func:`make_env` thunks for the vector env, a
+4. :func:`train` — the loop: :mod:`agents.envs` makes the vector env, a
    :class:`Collector` stepping it ε-greedily (with ``shield``, only among the
    actions the safety layer of :mod:`agents.shield` allows) into the replay memory;
    Observing (random actions fill the memory) → Training (ε-greedy, linear ε
    schedule) → Testing (greedy episodes) → Finished, with a progress bar.
 
-Elsewhere: :mod:`agents.replay` — the replay memory (each frame stored once,
+Elsewhere: :mod:`agents.pipeline` — the learner's side of the loop, inline or in a
+thread beside the envs; :mod:`agents.replay` — the replay memory (each frame stored once,
 stacks rebuilt when sampling; time limits bootstrap, crashes do not);
 :mod:`agents.training` — the run's bookkeeping (config resolution, resume,
 ``training.csv``, TensorBoard, the learning curve); :mod:`agents.checkpoint` —
@@ -33,7 +34,6 @@ atomic checkpoints holding everything needed to resume, and the greedy policy.
 from __future__ import annotations
 
 import math
-import os
 import random
 from pathlib import Path
 from typing import Any
@@ -46,6 +46,7 @@ from torch import nn
 
 from agents.checkpoint import CHECKPOINT_NAME, load_policy, space_signature
 from agents.dqn_config import DQNConfig
+from agents.envs import env_processes, learner_threads, make_vector_env, scenario_overrides
 from agents.pipeline import Learning, start_learning
 from agents.replay import ReplayMemory
 from agents.shield import SafetyShield, ShieldConfig, shielded
@@ -61,14 +62,6 @@ def linear_epsilon(cfg: DQNConfig, step: int) -> float:
     span = max(1, int(cfg.epsilon_fraction * cfg.total_steps))
     progress = min(1.0, max(0, step - cfg.learning_starts) / span)
     return cfg.epsilon_start + progress * (cfg.epsilon_end - cfg.epsilon_start)
-
-
-def scenario_overrides(cfg: DQNConfig) -> dict:
-    """The env settings a config needs: which observation parts, which safety mode."""
-    return {"observation": {"image": cfg.obs in ("image", "both"),
-                            "sensor": cfg.obs in ("sensor", "both"), "ego": True,
-                            "kinematics": cfg.obs == "kinematics"},
-            "ego": {"safety": cfg.safety}}
 
 
 def make_shield(cfg: DQNConfig) -> SafetyShield | None:
@@ -259,48 +252,6 @@ class Learner:
 # -- 4. the training loop ----------------------------------------------------------------
 
 
-def make_env(scenario: str, overrides: dict, worker: bool = False):
-    """A thunk for the vector env (CleanRL's make_env): the agent never sees libsumo.
-
-    In a ``worker`` process (one env each) OpenCV and torch keep to one thread
-    before any work starts: with their default pools every worker spread over
-    all cores, and two workers ran slower than one in-process env.
-    """
-    def thunk():
-        if worker:
-            import cv2
-
-            cv2.setNumThreads(1)
-            torch.set_num_threads(1)
-        from lanesim.env import HighwayEnv
-
-        return HighwayEnv(scenario, overrides=overrides)
-    return thunk
-
-
-def make_vector_env(cfg: DQNConfig, num_envs: int) -> gym.vector.VectorEnv:
-    """The envs in worker processes, or one in this process when nothing runs beside it
-    (one env and the learner inline)."""
-    parallel = num_envs > 1 or cfg.learner_lag > 0
-    fns = [make_env(cfg.scenario, scenario_overrides(cfg), worker=parallel)
-           for _ in range(num_envs)]
-    if parallel:
-        return gym.vector.AsyncVectorEnv(fns, context="spawn")
-    return gym.vector.SyncVectorEnv(fns)
-
-
-def learner_threads(cfg: DQNConfig) -> int:
-    """torch threads for the learner: as set, or the cores the env workers leave free.
-
-    One env runs in the learner's process, taking turns with it, so the learner
-    may use every core; N worker processes step while the learner updates.
-    """
-    if cfg.torch_threads:
-        return cfg.torch_threads
-    workers = cfg.num_envs if cfg.num_envs > 1 or cfg.learner_lag else 0
-    return max(1, (os.cpu_count() or 1) - workers)
-
-
 def _single(obs: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
     return {key: value[k] for key, value in obs.items()}
 
@@ -390,7 +341,7 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
     from tqdm import tqdm
 
     cfg = resolve_config(cfg, out, resume, init_from)
-    envs = make_vector_env(cfg, cfg.num_envs)
+    envs = make_vector_env(cfg, cfg.num_envs, processes=env_processes(cfg))
     learning: Learning | None = None
     try:
         run = start_run(cfg, out, envs.single_observation_space,

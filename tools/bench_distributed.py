@@ -21,7 +21,8 @@ import pandas as pd
 
 from agents.checkpoint import load_policy
 from agents.distributed import DistributedConfig, train_distributed
-from agents.dqn import DQNConfig, scenario_overrides, train
+from agents.dqn import DQNConfig, train
+from agents.envs import scenario_overrides
 from lanesim.env import HighwayEnv
 from lanesim.runner import run_episode
 

@@ -5,7 +5,7 @@ Two tables on ``highway3/dense`` (resets included, rates over the timed steps):
 1. **Collection** — ε = 1 (random allowed actions), no learning, frames written
    to a replay memory as in training: one in-process env, and two env worker
    processes (``AsyncVectorEnv``, spawn) with each worker kept to one OpenCV and
-   one torch thread (as ``agents.dqn.make_env`` does) and, for comparison, with
+   one torch thread (as ``agents.envs.make_env`` does) and, for comparison, with
    the libraries' default thread pools (as before).
 2. **Training** — :func:`agents.dqn.train` with the default replay ratio (one
    update of batch 32 every 4 env steps) for ``--steps`` steps after a 500-step
@@ -32,14 +32,8 @@ import gymnasium as gym
 import numpy as np
 
 from agents.checkpoint import space_signature
-from agents.dqn import (
-    Collector,
-    DQNConfig,
-    make_env,
-    make_vector_env,
-    scenario_overrides,
-    train,
-)
+from agents.dqn import Collector, DQNConfig, train
+from agents.envs import make_env, make_vector_env, scenario_overrides
 from agents.pipeline import MEASURED_LAG
 from agents.replay import ReplayMemory
 

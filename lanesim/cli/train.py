@@ -82,7 +82,7 @@ def _check_fit(cfg, init_from: str | None) -> None:
     or checkpoint mistake found only then would leave them behind half a run.
     """
     from agents.checkpoint import check_signature, load_checkpoint
-    from agents.dqn import scenario_overrides
+    from agents.envs import scenario_overrides
     from lanesim.env import HighwayEnv
 
     env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))  # SUMO does not start

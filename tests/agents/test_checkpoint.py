@@ -16,7 +16,8 @@ from agents.checkpoint import (
     load_policy,
     save_checkpoint,
 )
-from agents.dqn import DQNConfig, Learner, scenario_overrides
+from agents.dqn import DQNConfig, Learner
+from agents.envs import scenario_overrides
 from lanesim.cli import main
 from lanesim.env import HighwayEnv
 from lanesim.errors import LanesimError

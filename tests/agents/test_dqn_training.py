@@ -160,7 +160,7 @@ def test_resume_drops_log_rows_written_after_its_checkpoint(tmp_path, tiny_scena
 def _worker_threads(scenario, queue):
     import cv2
 
-    from agents.dqn import make_env
+    from agents.envs import make_env
 
     with make_env(scenario, {}, worker=True)() as env:
         env.reset(seed=1)
