@@ -22,13 +22,13 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
-	$(PY) tools/bench_sim.py
-	$(PY) tools/bench_env.py
-	$(PY) tools/bench_batch.py
-	$(PY) tools/bench_render.py
-	$(PY) tools/bench_lanes.py
-	$(PY) tools/bench_train.py
-	$(PY) tools/bench_distributed.py
+	$(PY) benchmarks/bench_sim.py
+	$(PY) benchmarks/bench_env.py
+	$(PY) benchmarks/bench_batch.py
+	$(PY) benchmarks/bench_render.py
+	$(PY) benchmarks/bench_lanes.py
+	$(PY) benchmarks/bench_train.py
+	$(PY) benchmarks/bench_distributed.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check lanesim agents tools tests

@@ -26,7 +26,7 @@ def register_envs() -> None:
 
     for env_id, scenario in ENV_IDS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point="lanesim.env:HighwayEnv",
+            gymnasium.register(id=env_id, entry_point="lanesim.env:LanesimEnv",
                                kwargs={"scenario": scenario}, disable_env_checker=False)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lanesim.sumo import netconvert
+from lanesim.sim.sumo import netconvert
 
 
 def build_road(folder: Path, name: str, nodes: str, edges: str) -> Path:

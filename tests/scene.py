@@ -11,8 +11,8 @@ from functools import partial
 
 import numpy as np
 
-from lanesim.network import RoadNetwork
-from lanesim.sumo import EgoState, Neighbours
+from lanesim.sim.network import RoadNetwork
+from lanesim.sim.sumo import EgoState, Neighbours
 
 EGO_LEN_M, EGO_WIDTH_M = 5.0, 1.8
 

@@ -20,7 +20,7 @@ import threading
 import traceback
 from collections.abc import Sequence
 
-from lanesim.errors import LanesimError
+from lanesim.core.errors import LanesimError
 
 EXIT_USAGE = 2
 

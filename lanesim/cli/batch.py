@@ -15,12 +15,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from lanesim.cli.common import finite_float, format_table, positive_int
+from lanesim.cli.common import finite_float, positive_int
+from lanesim.core.tables import format_table
 
 
 def seed_list(text: str) -> list[int]:
     """'0,1,2', '0-9' (inclusive) or a mix like '0-4,10', within the spec's caps."""
-    from lanesim.batch.spec import MAX_SEED, MAX_SEEDS
+    from lanesim.experiments.batch.spec import MAX_SEED, MAX_SEEDS
 
     seeds: list[int] = []
     for part in text.split(","):
@@ -70,7 +71,7 @@ def add_parser(sub) -> None:
 
 
 def main(options: argparse.Namespace) -> int:
-    from lanesim.batch import resolve, run_batch
+    from lanesim.experiments.batch import resolve, run_batch
 
     spec = resolve(options.spec, scenarios=options.scenarios, agents=options.agents,
                    seeds=options.seeds, episodes=options.episodes, out=options.out,
@@ -86,7 +87,7 @@ def main(options: argparse.Namespace) -> int:
 
 def print_summary(summary, markdown: bool = False) -> None:
     """The summary table: plain text for terminals, Markdown for READMEs."""
-    from lanesim.report import markdown_table, table_notes, table_rows
+    from lanesim.experiments.report import markdown_table, table_notes, table_rows
 
     rows, columns = table_rows(summary)
     print(markdown_table(rows, columns) if markdown else format_table(rows, columns))
@@ -96,8 +97,8 @@ def print_summary(summary, markdown: bool = False) -> None:
 
 def print_paired(paired, markdown: bool = False) -> None:
     """The paired comparison with the baseline, after the summary."""
-    from lanesim.report import markdown_table
-    from lanesim.report.paired import paired_notes, paired_table_rows
+    from lanesim.experiments.report import markdown_table
+    from lanesim.experiments.report.paired import paired_notes, paired_table_rows
 
     rows, columns = paired_table_rows(paired)
     print()
@@ -108,7 +109,7 @@ def print_paired(paired, markdown: bool = False) -> None:
 
 def finish(result) -> int:
     """Say where the report is; name the failed episodes; the exit status."""
-    from lanesim.batch.run import ERRORS_LOG, MAX_ATTEMPTS
+    from lanesim.experiments.batch.run import ERRORS_LOG, MAX_ATTEMPTS
 
     names = ", ".join(p.name for p in result.report.files)
     print(f"report: {result.out} ({names}, episodes.csv, manifest.json)")

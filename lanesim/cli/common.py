@@ -7,7 +7,6 @@ import math
 import os
 import socket
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 
@@ -86,17 +85,3 @@ def _connect_unix(path: str) -> None:
             except OSError as err:
                 error = error or err
     raise error  # type: ignore[misc]
-
-
-def format_table(rows: Sequence[dict], columns: Sequence[str], floats: str = "{:.2f}") -> str:
-    """A plain-text table a person can read in a terminal."""
-    def cell(value) -> str:
-        return floats.format(value) if isinstance(value, float) else str(value)
-
-    body = [[cell(r.get(c, "")) for c in columns] for r in rows]
-    widths = [max(len(c), *(len(b[i]) for b in body)) if body else len(c)
-              for i, c in enumerate(columns)]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(columns, widths, strict=True))]
-    lines.append("  ".join("-" * w for w in widths))
-    lines += ["  ".join(v.rjust(w) for v, w in zip(b, widths, strict=True)) for b in body]
-    return "\n".join(lines)

@@ -1,7 +1,7 @@
 """``lanesim demo``: the job `make demo` runs — a small batch on the bundled roads.
 
 Checks every bundled road network, then runs the bundled batch spec
-(``sumo_nets/demo.toml``: ``highway3/dense`` and ``onramp/default`` × ``sumo``,
+(``lanesim/data/demo.toml``: ``highway3/dense`` and ``onramp/default`` × ``sumo``,
 ``keep_lane``, ``random``, ``dqn`` × five seeds, one-minute episodes) into
 ``runs/demo``, prints the summary table and says where the report (CSV files,
 PNG plots, manifest) is. Run again, it resumes; if the bundled spec changed
@@ -11,14 +11,10 @@ since, a folder the demo made starts over (any other folder is refused).
 from __future__ import annotations
 
 import argparse
-from importlib import resources
 from pathlib import Path
 
 from lanesim.cli.common import positive_int
-
-
-def demo_spec_path() -> Path:
-    return Path(str(resources.files("sumo_nets") / "demo.toml"))
+from lanesim.core.bundled import demo_spec_path
 
 
 def add_parser(sub) -> None:
@@ -30,9 +26,9 @@ def add_parser(sub) -> None:
 
 
 def main(options: argparse.Namespace) -> int:
-    from lanesim.batch import resolve, run_batch
     from lanesim.cli.batch import finish, print_summary
-    from lanesim.roads import bundled_names, bundled_net_path, check
+    from lanesim.experiments.batch import resolve, run_batch
+    from lanesim.sim.roads import bundled_names, bundled_net_path, check
 
     print("bundled road networks:")
     for name in bundled_names():

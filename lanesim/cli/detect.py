@@ -31,14 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
-from lanesim.atomic import atomic_open, atomic_path, check_output_folder, make_output_folder
 from lanesim.cli.common import (
     finite_float,
-    format_table,
     non_negative_int,
     positive_int,
 )
-from lanesim.errors import LanesimError
+from lanesim.core.atomic import atomic_open, atomic_path, check_output_folder, make_output_folder
+from lanesim.core.errors import LanesimError
+from lanesim.core.tables import format_table
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"}
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg"}
@@ -95,11 +95,11 @@ def source_kind(source: str) -> str:
 def _main_scenario(options: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from lanesim.augment import preset
-    from lanesim.lanes.score import summarise
-    from lanesim.registry import parse_spec
-    from lanesim.runner import scenario_frames
-    from lanesim.scenario import load_scenario
+    from lanesim.agents.registry import parse_spec
+    from lanesim.core.scenario import load_scenario
+    from lanesim.experiments.frames import scenario_frames
+    from lanesim.observe.augment import preset
+    from lanesim.observe.lanes.score import summarise
 
     # Mistakes fail before anything is written or run.
     preset(options.augment)
@@ -137,7 +137,7 @@ def _main_scenario(options: argparse.Namespace) -> int:
 
 
 def _draw_overlay(monitor, frame: np.ndarray) -> np.ndarray:
-    from lanesim.lanes.overlay import draw_lanes
+    from lanesim.observe.lanes.overlay import draw_lanes
 
     return draw_lanes(frame, monitor.detection, monitor.frame_truth,
                       monitor.score.metric.accuracy, scale=2)
@@ -154,7 +154,7 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def _main_camera(options: argparse.Namespace, kind: str) -> int:
-    from lanesim.lanes.camera import parse_roi
+    from lanesim.observe.lanes.camera import parse_roi
 
     source = Path(options.source)
     roi = parse_roi(options.roi) if options.roi else None
@@ -183,7 +183,7 @@ def _read_image(path: Path) -> np.ndarray:
 
 
 def _detect_image(source: Path, out: Path, roi) -> int:
-    from lanesim.lanes.camera import detect_camera_lanes, draw_camera_lanes
+    from lanesim.observe.lanes.camera import detect_camera_lanes, draw_camera_lanes
 
     image = _read_image(source)
     _check_roi(roi, image.shape)
@@ -222,7 +222,7 @@ def _detect_video(source: Path, out: Path, roi, max_frames: int | None, quiet: b
     import cv2
     from tqdm import tqdm
 
-    from lanesim.lanes.camera import detect_camera_lanes, draw_camera_lanes
+    from lanesim.observe.lanes.camera import detect_camera_lanes, draw_camera_lanes
 
     with _native_stderr() as said:
         capture = cv2.VideoCapture(str(source))

@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lanesim.agents.registry import agent_forms
 from lanesim.cli import run
 from lanesim.cli.common import non_negative_int, positive_int
-from lanesim.registry import agent_forms
 
 
 def add_parser(sub) -> None:

@@ -8,7 +8,7 @@
     lanesim net edit FILE_OR_BUNDLED_NAME    # netedit, when a display is available
     lanesim net show FILE_OR_BUNDLED_NAME --out net.png   # a picture, no display needed
 
-The work is done by :mod:`lanesim.roads`; this module parses options and prints.
+The work is done by :mod:`lanesim.sim.roads`; this module parses options and prints.
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from lanesim import roads
-from lanesim.atomic import check_output_folder
 from lanesim.cli.common import display_problem, finite_float
-from lanesim.errors import LanesimError
-from lanesim.network import Edge, RoadNetwork
-from lanesim.sumo import binaries
+from lanesim.core.atomic import check_output_folder
+from lanesim.core.errors import LanesimError
+from lanesim.sim import roads
+from lanesim.sim.network import Edge, RoadNetwork
+from lanesim.sim.sumo import binaries
 
 NET_HELP = "a .net.xml file, a folder holding one, or a bundled road (e.g. highway3)"
 
@@ -204,7 +204,7 @@ def _edit(options: argparse.Namespace) -> int:
 
 
 def _show(options: argparse.Namespace) -> int:
-    from lanesim.netshow import draw_network
+    from lanesim.observe.network_map import draw_network
 
     out: Path = options.out
     if out.is_dir():

@@ -27,8 +27,9 @@ def add_parser(sub) -> None:
 
 def main(options: argparse.Namespace) -> int:
     from lanesim.cli.batch import print_paired, print_summary
-    from lanesim.report import build_report
-    from lanesim.runner import EpisodeLog, row_key
+    from lanesim.env.episode import row_key
+    from lanesim.experiments.episode_log import EpisodeLog
+    from lanesim.experiments.report import build_report
 
     keys = [row_key(r) for r in EpisodeLog(options.folder / "episodes.csv").rows()
             if r.get("episode", "").isdigit() and r.get("seed", "").isdigit()]

@@ -11,9 +11,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from lanesim.cli.common import display_problem, format_table, non_negative_int, positive_int
-from lanesim.errors import LanesimError
-from lanesim.registry import agent_forms
+from lanesim.agents.registry import agent_forms
+from lanesim.cli.common import display_problem, non_negative_int, positive_int
+from lanesim.core.errors import LanesimError
+from lanesim.core.tables import format_table
 
 TABLE_COLUMNS = ["agent", "seed", "episode", "avg_speed_kmh", "distance_m", "overtakes",
                  "overtaken_by", "lane_changes", "collisions", "reason"]
@@ -42,10 +43,12 @@ def add_parser(sub) -> None:
 
 
 def main(options: argparse.Namespace) -> int:
-    from lanesim.atomic import check_output_folder, make_output_folder
-    from lanesim.env import HighwayEnv
-    from lanesim.registry import agent_overrides, ego_driver_for, make_agent
-    from lanesim.runner import EpisodeLog, run_episode, write_video
+    from lanesim.agents.registry import agent_overrides, ego_driver_for, make_agent
+    from lanesim.core.atomic import check_output_folder, make_output_folder
+    from lanesim.env import LanesimEnv
+    from lanesim.env.episode import run_episode
+    from lanesim.experiments.episode_log import EpisodeLog
+    from lanesim.observe.video import write_video
 
     backend = options.backend or "auto"
     if options.gui:
@@ -61,7 +64,7 @@ def main(options: argparse.Namespace) -> int:
     overrides = agent_overrides(options.agent)
     if options.safety:
         overrides.setdefault("ego", {})["safety"] = options.safety
-    env = HighwayEnv(options.scenario, backend=backend, gui=options.gui,
+    env = LanesimEnv(options.scenario, backend=backend, gui=options.gui,
                      ego_driver=ego_driver_for(options.agent), overrides=overrides)
     try:
         policy = make_agent(options.agent, env.observation_space)

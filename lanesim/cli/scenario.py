@@ -37,14 +37,14 @@ def main(options: argparse.Namespace) -> int:
 
 
 def _show(options: argparse.Namespace) -> int:
-    from lanesim.scenario import load_scenario
+    from lanesim.core.scenario import load_scenario
 
     print(scenario_toml(load_scenario(options.scenario)), end="")
     return 0
 
 
 def _keys(options: argparse.Namespace) -> int:
-    from lanesim.scenario import describe
+    from lanesim.core.scenario import describe
 
     rows = [(f"{section}.{key}", _short(default), doc) for section, key, default, doc in describe()]
     widths = [max(len(r[i]) for r in [("key", "default", "meaning"), *rows]) for i in (0, 1)]
@@ -63,7 +63,7 @@ def _short(value: Any) -> str:
 
 def scenario_toml(scenario) -> str:
     """The scenario as TOML: every section and key, each with its doc as a comment."""
-    from lanesim.scenario import _SECTIONS
+    from lanesim.core.scenario import _SECTIONS
 
     lines = [f"# scenario {scenario.name}"
              + (f" (from {scenario.source})" if scenario.source else ""),

@@ -16,9 +16,9 @@ import dataclasses
 import typing
 from pathlib import Path
 
-from lanesim.atomic import check_output_folder
 from lanesim.cli.common import finite_float, positive_int
-from lanesim.errors import LanesimError
+from lanesim.core.atomic import check_output_folder
+from lanesim.core.errors import LanesimError
 
 #: DQNConfig fields with a flag of their own outside the derived ones.
 _OWN_FLAGS = {"scenario"}
@@ -31,13 +31,13 @@ _FLAG_TYPES = {int: int, float: finite_float, str: str}
 
 def dqn_config_fields() -> list[dict]:
     """``DQNConfig``'s fields (name, type, default, doc, choices), read from their
-    :func:`~lanesim.config.option` metadata. Flags are derived from these, as CleanRL
-    derives its command line from its ``Args`` dataclass; :mod:`agents.dqn_config`
+    :func:`~lanesim.core.config.option` metadata. Flags are derived from these, as CleanRL
+    derives its command line from its ``Args`` dataclass; :mod:`lanesim.agents.dqn.config`
     needs no torch, so ``lanesim --help`` does not wait for it."""
     try:
-        from agents.dqn_config import DQNConfig
+        from lanesim.agents.dqn.config import DQNConfig
     except ModuleNotFoundError as err:  # lanesim installed without the agents package
-        if err.name not in ("agents", "agents.dqn_config"):
+        if err.name not in ("agents", "lanesim.agents.dqn.config"):
             raise
         return []
     hints = typing.get_type_hints(DQNConfig)
@@ -81,11 +81,11 @@ def _check_fit(cfg, init_from: str | None) -> None:
     Training writes ``config.json`` and ``training.csv`` as it starts; a scenario
     or checkpoint mistake found only then would leave them behind half a run.
     """
-    from agents.checkpoint import check_signature, load_checkpoint
-    from agents.envs import scenario_overrides
-    from lanesim.env import HighwayEnv
+    from lanesim.agents.dqn.checkpoint import check_signature, load_checkpoint
+    from lanesim.agents.dqn.envs import scenario_overrides
+    from lanesim.env import LanesimEnv
 
-    env = HighwayEnv(cfg.scenario, overrides=scenario_overrides(cfg))  # SUMO does not start
+    env = LanesimEnv(cfg.scenario, overrides=scenario_overrides(cfg))  # SUMO does not start
     try:
         if init_from:
             check_signature(load_checkpoint(init_from), env.observation_space,
@@ -96,11 +96,11 @@ def _check_fit(cfg, init_from: str | None) -> None:
 
 def main(options: argparse.Namespace) -> int:
     try:
-        from agents.dqn import train
-        from agents.dqn_config import DQNConfig, seed_preset
+        from lanesim.agents.dqn.config import DQNConfig, seed_preset
+        from lanesim.agents.dqn.train import train
     except ModuleNotFoundError as err:
         raise LanesimError("train", f"cannot import {err.name}", "install torch") from None
-    from lanesim.scenario import resolve_scenario_path
+    from lanesim.core.scenario import resolve_scenario_path
 
     if options.resume is None and options.out is None:
         raise LanesimError("train", "no output folder", "give --out DIR (or --resume DIR)")
@@ -126,7 +126,7 @@ def main(options: argparse.Namespace) -> int:
     if options.resume is None:
         _check_fit(cfg, options.init_from)
     if options.backend == "ray":
-        from agents.distributed import DistributedConfig, train_distributed
+        from lanesim.agents.dqn.distributed import DistributedConfig, train_distributed
 
         if cfg.num_envs != 1:
             raise LanesimError("--num-envs", "the Ray backend runs one env per actor",

@@ -1,7 +1,7 @@
 """``lanesim warm``: build the warmed-up states that episodes start from, ahead of time.
 
 A scenario with ``[episode] reset = "warm_state"`` starts each episode from a
-saved SUMO state after its warm-up (``lanesim.warmstate``). Those states are made
+saved SUMO state after its warm-up (``lanesim.sim.warm_states``). Those states are made
 on first use; this command makes them before a batch or a training run, so the
 first episodes cost no more than the rest. With ``--seeds`` (and ``--episodes``,
 as in ``lanesim batch``) only the states those episodes use are built;
@@ -14,8 +14,9 @@ import argparse
 import time
 
 from lanesim.cli.batch import seed_list
-from lanesim.cli.common import format_table, positive_int
-from lanesim.errors import LanesimError
+from lanesim.cli.common import positive_int
+from lanesim.core.errors import LanesimError
+from lanesim.core.tables import format_table
 
 
 def add_parser(sub) -> None:
@@ -31,9 +32,9 @@ def add_parser(sub) -> None:
 
 
 def main(options: argparse.Namespace) -> int:
-    from lanesim.env import HighwayEnv
-    from lanesim.seeds import episode_seed
-    from lanesim.warmstate import cache_root
+    from lanesim.core.seeds import episode_seed
+    from lanesim.env import LanesimEnv
+    from lanesim.sim.warm_states import cache_root
 
     sumo_seeds = None
     if options.seeds is not None:
@@ -41,7 +42,7 @@ def main(options: argparse.Namespace) -> int:
                       for e in range(options.episodes)]
     rows = []
     for name in options.scenarios:
-        env = HighwayEnv(name, overrides={"observation": {"image": False, "sensor": False}})
+        env = LanesimEnv(name, overrides={"observation": {"image": False, "sensor": False}})
         try:
             if env.scenario.reset_mode != "warm_state":
                 raise LanesimError(name, "this scenario simulates its warm-up at every reset",

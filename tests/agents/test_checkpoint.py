@@ -9,18 +9,19 @@ import numpy as np
 import pytest
 import torch
 
-from agents.checkpoint import (
+from lanesim.agents.dqn.checkpoint import (
     BUNDLED_CHECKPOINT,
     FORMAT,
     load_checkpoint,
-    load_policy,
     save_checkpoint,
 )
-from agents.dqn import DQNConfig, Learner
-from agents.envs import scenario_overrides
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.envs import scenario_overrides
+from lanesim.agents.dqn.learner import Learner
+from lanesim.agents.dqn.policy import load_policy
 from lanesim.cli import main
-from lanesim.env import HighwayEnv
-from lanesim.errors import LanesimError
+from lanesim.core.errors import LanesimError
+from lanesim.env import LanesimEnv
 from tests.roads import short_highway3_scenario
 
 
@@ -106,7 +107,7 @@ def test_bundled_checkpoint_loads_safely_and_keeps_its_network():
 def test_bundled_checkpoint_drives_in_a_real_env(tiny_scenario):
     policy = load_policy(None, None)
     cfg = DQNConfig(scenario=tiny_scenario, obs="sensor")
-    with HighwayEnv(tiny_scenario, overrides=scenario_overrides(cfg)) as env:
+    with LanesimEnv(tiny_scenario, overrides=scenario_overrides(cfg)) as env:
         obs, info = env.reset(seed=5)
         actions = []
         for _ in range(10):

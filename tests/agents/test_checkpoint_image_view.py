@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from agents.checkpoint import LEGACY_IMAGE_VIEW, load_checkpoint, policy_overrides, save_checkpoint
-from agents.dqn import DQNConfig, Learner
-from lanesim.registry import agent_overrides
-from lanesim.scenario import load_scenario
+from lanesim.agents.dqn.checkpoint import LEGACY_IMAGE_VIEW, load_checkpoint, save_checkpoint
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.learner import Learner
+from lanesim.agents.dqn.policy import policy_overrides
+from lanesim.agents.registry import agent_overrides
+from lanesim.core.scenario import load_scenario
 
 IMAGE = {"image": [[4, 80, 80], "uint8"], "ego": [[6], "float32"]}
 SENSOR = {"sensor": [[4, 360], "float32"], "ego": [[6], "float32"]}

@@ -12,9 +12,9 @@ import time
 import pandas as pd
 import pytest
 
-from agents.checkpoint import load_checkpoint
-from agents.distributed import EventRecorder, actor_epsilon, replay_events
-from agents.replay import ReplayMemory
+from lanesim.agents.dqn.checkpoint import load_checkpoint
+from lanesim.agents.dqn.distributed import EventRecorder, actor_epsilon, replay_events
+from lanesim.agents.dqn.replay import ReplayMemory
 from lanesim.cli import main
 
 pytest.importorskip("ray")

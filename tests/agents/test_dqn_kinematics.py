@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from agents.checkpoint import load_checkpoint
-from agents.dqn import DQNConfig, make_network, train
-from lanesim.env import HighwayEnv
+from lanesim.agents.dqn.checkpoint import load_checkpoint
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.networks import make_network
+from lanesim.agents.dqn.train import train
+from lanesim.env import LanesimEnv
 from tests.roads import short_highway3_scenario
 
 
@@ -29,7 +31,7 @@ def test_dqn_trains_on_kinematics(tmp_path):
     # The kinematics branch learned: its weights moved away from their initial values
     # (same seed ⇒ same initialisation) and the Q values depend on the table.
     assert not torch.equal(net.kinematics_mlp[1].weight, fresh["kinematics_mlp.1.weight"])
-    with HighwayEnv(scenario, overrides={"observation": {"image": False, "sensor": False,
+    with LanesimEnv(scenario, overrides={"observation": {"image": False, "sensor": False,
                                                          "kinematics": True}}) as env:
         obs, _ = env.reset(seed=9)
     batch = {k: torch.as_tensor(obs[k][None]) for k in signature}

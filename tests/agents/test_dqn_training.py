@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from agents.checkpoint import load_checkpoint
-from agents.dqn import DQNConfig, train
+from lanesim.agents.dqn.checkpoint import load_checkpoint
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.train import train
 from lanesim.cli import main
 from tests.roads import short_highway3_scenario
 
@@ -51,7 +52,7 @@ def test_stop_and_resume_continues_from_the_checkpoint(tmp_path, tiny_scenario):
     def spy(msg):
         seen.setdefault("log", []).append(msg)
 
-    from agents import dqn
+    from lanesim.agents.dqn import learner as dqn
 
     original = dqn.Learner.update
     calls = []
@@ -160,7 +161,7 @@ def test_resume_drops_log_rows_written_after_its_checkpoint(tmp_path, tiny_scena
 def _worker_threads(scenario, queue):
     import cv2
 
-    from agents.envs import make_env
+    from lanesim.agents.dqn.envs import make_env
 
     with make_env(scenario, {}, worker=True)() as env:
         env.reset(seed=1)
@@ -224,7 +225,7 @@ def test_the_learner_thread_runs_the_inline_schedule(tmp_path, tiny_scenario):
 
 def test_a_failing_learner_thread_stops_training_with_its_error(tmp_path, tiny_scenario,
                                                                 monkeypatch):
-    from agents import dqn
+    from lanesim.agents.dqn import learner as dqn
 
     def broken(self, batch):
         raise FloatingPointError("loss is nan")

@@ -7,8 +7,10 @@ import pytest
 import torch
 from torch import nn
 
-from agents.dqn import DQNConfig, double_dqn_targets, linear_epsilon
-from agents.replay import ReplayMemory
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.learner import double_dqn_targets
+from lanesim.agents.dqn.replay import ReplayMemory
+from lanesim.agents.dqn.train import linear_epsilon
 
 SIG = {"image": [[3, 2, 2], "uint8"], "sensor": [[3, 4], "float32"], "ego": [[2], "float32"]}
 
@@ -148,7 +150,7 @@ def test_linear_epsilon_schedule():
 
 
 def test_training_log_from_an_older_version_gets_the_new_columns(tmp_path):
-    from agents.training import TrainingLog
+    from lanesim.agents.dqn.training import TrainingLog
 
     (tmp_path / "training.csv").write_text("step,episode,return\n10,1,5.0\n")
     log = TrainingLog(tmp_path, resume=True)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.shield import SafetyShield, ShieldConfig, shielded
-from lanesim.actions import Action
-from lanesim.errors import LanesimError
-from lanesim.sensor import RaySensor
+from lanesim.agents.shield import SafetyShield, ShieldConfig, shielded
+from lanesim.core.errors import LanesimError
+from lanesim.env.actions import Action
+from lanesim.observe.sensor import RaySensor
 from tests.scene import ego_at, relative, vehicles
 
 LANE_M = 3.5
@@ -136,9 +136,11 @@ def test_bad_settings_are_refused(key, value):
 def test_trained_behind_the_layer_the_checkpoint_drives_behind_it(tmp_path):
     """A real (tiny) run with the layer: the checkpoint records its settings, and the
     policy it loads as never picks an action the layer forbids, in real SUMO."""
-    from agents.checkpoint import load_checkpoint, load_policy, policy_overrides
-    from agents.dqn import DQNConfig, train
-    from lanesim.env import HighwayEnv
+    from lanesim.agents.dqn.checkpoint import load_checkpoint
+    from lanesim.agents.dqn.config import DQNConfig
+    from lanesim.agents.dqn.policy import load_policy, policy_overrides
+    from lanesim.agents.dqn.train import train
+    from lanesim.env import LanesimEnv
     from tests.roads import short_highway3_scenario
 
     scenario = short_highway3_scenario(tmp_path, 1200, 20, 15)
@@ -152,7 +154,7 @@ def test_trained_behind_the_layer_the_checkpoint_drives_behind_it(tmp_path):
     assert state["shield"]["decision_s"] == pytest.approx(0.5)
     overrides = policy_overrides(str(ckpt))
     overrides.setdefault("ego", {})["safety"] = "none"
-    with HighwayEnv(scenario, overrides=overrides) as env:
+    with LanesimEnv(scenario, overrides=overrides) as env:
         policy = load_policy(str(ckpt), env.observation_space)
         layer = SafetyShield(ShieldConfig(**state["shield"]))
         obs, info = env.reset(seed=5)
@@ -169,7 +171,7 @@ def test_trained_behind_the_layer_the_checkpoint_drives_behind_it(tmp_path):
 
 
 def test_the_layer_needs_the_sensor():
-    from agents.dqn import DQNConfig
+    from lanesim.agents.dqn.config import DQNConfig
 
     with pytest.raises(LanesimError, match="shield = True is not allowed"):
         DQNConfig(obs="kinematics", shield=True)

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from lanesim.cli import main
-from lanesim.runner import COLUMNS
+from lanesim.env.episode import COLUMNS
 from tests.roads import short_highway3_scenario
 
 

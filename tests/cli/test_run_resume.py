@@ -33,7 +33,7 @@ def test_run_again_skips_finished_episodes_and_report_warns_on_duplicates(run_cl
 
 def test_the_same_scenario_file_gets_the_same_label_in_run_and_batch(run_cli, tmp_path,
                                                                       monkeypatch):
-    from lanesim.batch.spec import resolve
+    from lanesim.experiments.batch.spec import resolve
 
     scenario = short_highway3_scenario(tmp_path, 800, 20, 5)  # tmp_path/short.toml
     spec = tmp_path / "specs" / "b.toml"
@@ -50,7 +50,7 @@ def test_the_same_scenario_file_gets_the_same_label_in_run_and_batch(run_cli, tm
 
 def test_a_folder_written_with_other_columns_is_refused_untouched(run_cli, tmp_path):
     """Rows appended under an older header would land in the wrong columns."""
-    from lanesim.runner import COLUMNS
+    from lanesim.env.episode import COLUMNS
 
     scenario = short_highway3_scenario(tmp_path, 800, 20, 8)
     out = tmp_path / "out"

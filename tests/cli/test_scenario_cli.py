@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from lanesim import config
-from lanesim.scenario import describe, load_scenario
+from lanesim.core import config
+from lanesim.core.scenario import describe, load_scenario
 
 
 def comparable(scenario) -> dict:

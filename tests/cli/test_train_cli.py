@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 
-from agents.dqn import DQNConfig
+from lanesim.agents.dqn.config import DQNConfig
 from lanesim.cli.train import dqn_config_fields
 from tests.roads import short_highway3_scenario
 
@@ -20,7 +20,7 @@ def test_every_dqnconfig_field_is_a_flag(run_cli):
         if name != "scenario":
             assert f"--{name.replace('_', '-')}" in text, name
     assert "--gamma GAMMA discount factor (default: 0.99)" in text
-    assert "kinematics" in text  # --obs choices come from agents.dqn_config.OBS_KINDS
+    assert "kinematics" in text  # --obs choices come from lanesim.agents.dqn.config.OBS_KINDS
 
 
 def test_a_run_that_never_leaves_the_observing_phase_says_so(run_cli, tmp_path):

@@ -3,14 +3,18 @@ render check, and a real Stable-Baselines3 run with an evaluation env."""
 
 from __future__ import annotations
 
+import runpy
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 import lanesim  # noqa: F401
-from lanesim.sumo import SecondSimulationWarning
+from lanesim.sim.sumo import SecondSimulationWarning
 
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
 
 
@@ -47,13 +51,13 @@ def test_two_envs_in_one_process_and_closing_frees_libsumo():
 
 def test_stable_baselines3_dqn_trains_with_an_eval_env_in_the_same_process(tmp_path):
     pytest.importorskip("stable_baselines3", reason="the dev extra brings stable-baselines3")
-    from tools import sb3_dqn
+    sb3_dqn = runpy.run_path(str(EXAMPLES / "sb3_dqn.py"), run_name="sb3_dqn")
 
-    options = sb3_dqn.get_options([
+    options = sb3_dqn["get_options"]([
         "--steps", "300", "--learning-starts", "100", "--buffer-size", "500",
         "--eval-every", "150", "--eval-episodes", "1", "--episode-s", "10",
         "--out", str(tmp_path)])
-    path = sb3_dqn.main(options)
+    path = sb3_dqn["main"](options)
     assert path.is_file()
     evaluations = np.load(tmp_path / "evaluations.npz")
     assert list(evaluations["timesteps"]) == [150, 300]  # both evaluations ran

@@ -10,10 +10,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import lanesim
-from lanesim.actions import Action
-from lanesim.env import HighwayEnv
-from lanesim.errors import LanesimError
-from lanesim.rewards import TERMS
+from lanesim.core.errors import LanesimError
+from lanesim.env import LanesimEnv
+from lanesim.env.actions import Action
+from lanesim.env.rewards import TERMS
 
 SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
 
@@ -37,13 +37,13 @@ def test_check_env_on_every_registered_env(env_id):
     {"image": True, "sensor": True, "ego": True},
 ])
 def test_check_env_image_only_sensor_only_and_both(parts):
-    with HighwayEnv("highway3/dense", overrides=short(observation=parts)) as env:
+    with LanesimEnv("highway3/dense", overrides=short(observation=parts)) as env:
         check_env(env, skip_render_check=True)
         assert set(env.observation_space.spaces) == {k for k, on in parts.items() if on}
 
 
 def test_observation_shapes_and_dtypes():
-    with HighwayEnv("highway3/light", render_mode="rgb_array", overrides=short()) as env:
+    with LanesimEnv("highway3/light", render_mode="rgb_array", overrides=short()) as env:
         obs, info = env.reset(seed=3)
         assert obs["image"].shape == (4, 80, 80) and obs["image"].dtype == np.uint8
         assert obs["sensor"].shape == (4, 360) and obs["sensor"].dtype == np.float32
@@ -72,7 +72,7 @@ def test_same_seed_same_observations_and_kpis():
     def policy(k, info):
         return [Action.FASTER, Action.LANE_LEFT, Action.IDLE, Action.LANE_RIGHT][k % 4]
 
-    with HighwayEnv("highway3/dense", overrides=short()) as env:
+    with LanesimEnv("highway3/dense", overrides=short()) as env:
         a = run(env, 11, policy)
         b = run(env, 11, policy)
         c = run(env, 12, policy)
@@ -81,7 +81,7 @@ def test_same_seed_same_observations_and_kpis():
 
 
 def test_impossible_lane_change_is_idle_and_flagged():
-    with HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 2})) as env:
+    with LanesimEnv("highway3/light", overrides=short(ego={"start_lane": 2})) as env:
         _, info = env.reset(seed=0)
         assert info["lane_index"] == 2 and info["action_mask"][Action.LANE_LEFT] == 0
         _, _, _, _, info = env.step(Action.LANE_LEFT)
@@ -93,7 +93,7 @@ def test_impossible_lane_change_is_idle_and_flagged():
 
 
 def test_an_action_outside_discrete_5_is_refused_and_integer_kinds_are_taken():
-    with HighwayEnv("highway3/light", overrides=short()) as env:
+    with LanesimEnv("highway3/light", overrides=short()) as env:
         env.reset(seed=0)
         for bad in (5, -1, 1.0, "1", None, np.array([1]), np.array(2.0)):
             with pytest.raises(LanesimError, match=r"is not in Discrete\(5\)"):
@@ -104,7 +104,7 @@ def test_an_action_outside_discrete_5_is_refused_and_integer_kinds_are_taken():
 
 
 def test_lane_change_takes_visible_time():
-    with HighwayEnv("highway3/light", overrides=short(ego={"start_lane": 0})) as env:
+    with LanesimEnv("highway3/light", overrides=short(ego={"start_lane": 0})) as env:
         for seed in range(6):  # a seed whose traffic leaves a gap on the left soon
             env.reset(seed=seed)
             for _ in range(4):
@@ -125,7 +125,7 @@ def test_lane_change_takes_visible_time():
 
 
 def test_faster_and_slower_move_the_target_speed():
-    with HighwayEnv("highway3/light", overrides=short()) as env:
+    with LanesimEnv("highway3/light", overrides=short()) as env:
         _, info = env.reset(seed=0)
         start = info["target_speed_mps"]
         _, _, _, _, info = env.step(Action.SLOWER)
@@ -137,7 +137,7 @@ def test_faster_and_slower_move_the_target_speed():
 
 
 def test_reward_terms_are_reported_and_sum_to_the_reward():
-    with HighwayEnv("highway3/light", overrides=short()) as env:
+    with LanesimEnv("highway3/light", overrides=short()) as env:
         env.reset(seed=0)
         _, reward, _, _, info = env.step(Action.FASTER)
         assert set(info["reward_terms"]) == set(TERMS)
@@ -146,7 +146,7 @@ def test_reward_terms_are_reported_and_sum_to_the_reward():
 
 
 def test_timeout_truncates_with_a_kpi_row():
-    with HighwayEnv("highway3/light", overrides=short()) as env:
+    with LanesimEnv("highway3/light", overrides=short()) as env:
         env.reset(seed=0)
         for _ in range(100):
             _, _, terminated, truncated, info = env.step(Action.IDLE)
@@ -159,7 +159,7 @@ def test_timeout_truncates_with_a_kpi_row():
 
 
 def test_async_vector_env_with_two_spawned_workers():
-    fns = [lambda i=i: HighwayEnv("highway3/light",
+    fns = [lambda i=i: LanesimEnv("highway3/light",
                                   overrides=short(observation={"image": False}))
            for i in range(2)]
     envs = gym.vector.AsyncVectorEnv(fns, context="spawn")

@@ -7,10 +7,11 @@ import math
 
 import pytest
 
-from lanesim.env import HighwayEnv
-from lanesim.lanes.monitor import KPI_COLUMNS as LANE_DETECTION_COLUMNS
-from lanesim.rewards import TERMS
-from lanesim.runner import COLUMNS, EpisodeLog, run_episode
+from lanesim.env import LanesimEnv
+from lanesim.env.episode import COLUMNS, run_episode
+from lanesim.env.rewards import TERMS
+from lanesim.experiments.episode_log import EpisodeLog
+from lanesim.observe.lanes.monitor import KPI_COLUMNS as LANE_DETECTION_COLUMNS
 from tests.roads import short_highway3_scenario
 
 
@@ -26,7 +27,7 @@ class _Idle:
 
 def test_every_reward_term_and_kpi_of_an_episode_is_a_filled_csv_column(tmp_path):
     scenario = short_highway3_scenario(tmp_path, 900, 20, 4)
-    with HighwayEnv(scenario, overrides={"observation": {"lane_detection": True}}) as env:
+    with LanesimEnv(scenario, overrides={"observation": {"lane_detection": True}}) as env:
         row = run_episode(env, _Idle(), seed=3, episode=0)
     assert {f"reward_{t}" for t in TERMS} | set(LANE_DETECTION_COLUMNS) <= set(row)
     log = EpisodeLog(tmp_path / "episodes.csv")

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from lanesim.actions import Action
-from lanesim.env import HighwayEnv
-from lanesim.kpi import KpiTracker
-from lanesim.network import RoadNetwork
-from lanesim.sumo import Simulation, SumoConfig
+from lanesim.env import LanesimEnv
+from lanesim.env.actions import Action
+from lanesim.env.kpi import KpiTracker
+from lanesim.sim.network import RoadNetwork
+from lanesim.sim.sumo import Simulation, SumoConfig
 
 ROUTES = ('<routes><vType id="car" length="5" maxSpeed="30" sigma="0"/>'
           '<vType id="slowcar" length="5" maxSpeed="10" sigma="0"/>'
@@ -60,7 +60,7 @@ def test_being_overtaken_counts(straight_net, tmp_path):
 
 def test_onramp_geometry_changes_the_lane_index_without_a_lane_change():
     # Main-road lane 0 becomes lane 1 of the 4-lane merge section and lane 0 again after.
-    with HighwayEnv("onramp/default", ego_driver="sumo_keep_lane", overrides={
+    with LanesimEnv("onramp/default", ego_driver="sumo_keep_lane", overrides={
         "traffic": {"density_veh_h_lane": 0.0, "source_density_veh_h_lane": {"ramp": 0.0},
                     "warmup_s": 0.0},
         "ego": {"start_lane": 0}, "episode": {"duration_s": 200.0},
@@ -78,7 +78,7 @@ def test_onramp_geometry_changes_the_lane_index_without_a_lane_change():
 
 
 def test_a_lane_change_by_the_agent_counts_one():
-    with HighwayEnv("highway3/light", overrides={
+    with LanesimEnv("highway3/light", overrides={
         "traffic": {"density_veh_h_lane": 0.0, "warmup_s": 0.0}, "ego": {"start_lane": 0},
         "episode": {"duration_s": 10.0}, "observation": {"image": False, "sensor": False}}) as env:
         env.reset(seed=0)
@@ -93,7 +93,7 @@ def test_a_lane_change_by_the_agent_counts_one():
 
 def drive_faster_until_done(safety: str, duration_s: float) -> tuple[bool, dict]:
     """Hold FASTER from the right lane of highway3/dense until the episode ends."""
-    with HighwayEnv("highway3/dense", overrides={
+    with LanesimEnv("highway3/dense", overrides={
         "ego": {"safety": safety, "start_lane": 0}, "episode": {"duration_s": duration_s},
         "observation": {"image": False, "sensor": False}}) as env:
         env.reset(seed=0)

@@ -6,12 +6,12 @@ import math
 
 import pytest
 
-from lanesim.actions import Action
-from lanesim.config import build
-from lanesim.env import HighwayEnv
-from lanesim.errors import LanesimError
-from lanesim.rewards import DecisionOutcome, reward_terms
-from lanesim.scenario import RewardConfig
+from lanesim.core.config import build
+from lanesim.core.errors import LanesimError
+from lanesim.core.scenario import RewardConfig
+from lanesim.env import LanesimEnv
+from lanesim.env.actions import Action
+from lanesim.env.rewards import DecisionOutcome, reward_terms
 
 
 def outcome(**changes) -> DecisionOutcome:
@@ -62,7 +62,7 @@ def test_bad_headway_settings_are_refused(key, value):
 def test_headway_term_follows_the_leader_gap_in_sumo():
     overrides = {"episode": {"duration_s": 20.0}, "traffic": {"warmup_s": 60.0},
                  "reward": {"headway_weight": -1.0, "headway_s": 3.0}}
-    with HighwayEnv("highway3/dense", overrides=overrides) as env:
+    with LanesimEnv("highway3/dense", overrides=overrides) as env:
         env.reset(seed=3)
         seen = []
         for _ in range(40):

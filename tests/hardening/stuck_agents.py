@@ -12,8 +12,8 @@ import os
 import time
 from pathlib import Path
 
-from lanesim.actions import Action
-from lanesim.seeds import episode_seed
+from lanesim.core.seeds import episode_seed
+from lanesim.env.actions import Action
 
 STUCK_SEED = 1
 

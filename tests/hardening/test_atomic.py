@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from lanesim import atomic
-from lanesim.batch import manifest
+from lanesim.core import atomic
+from lanesim.experiments.batch import manifest
 
 
 def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):

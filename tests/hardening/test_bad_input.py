@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from lanesim.errors import SumoError
-from tests.batch.batch_helpers import write_spec
+from lanesim.core.errors import SumoError
+from tests.experiments.batch.batch_helpers import write_spec
 
 SCENARIO = """[network]
 name = "highway3"
@@ -217,7 +217,7 @@ def test_gui_without_a_display_is_one_line_at_once(tmp_path, run_cli, monkeypatc
 
 
 def test_train_checks_fit_before_writing(tmp_path, run_cli):
-    from agents.checkpoint import BUNDLED_CHECKPOINT
+    from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT
 
     out = tmp_path / "train"
     # The bundled model reads the sensor; an image-only run cannot start from it.

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.batch.batch_helpers import keys_of, read_rows, write_spec
+from tests.experiments.batch.batch_helpers import keys_of, read_rows, write_spec
 from tests.procs import alive, descendants
 
 HERE = Path(__file__).resolve().parent
@@ -81,7 +81,7 @@ def test_a_stuck_episode_times_out_and_the_batch_goes_on(tmp_path, run_cli, stuc
 
 
 def test_the_default_limit_is_generous():
-    from lanesim.batch.spec import default_timeout_s
+    from lanesim.experiments.batch.spec import default_timeout_s
 
     short = {"episode": {"duration_s": 10}, "traffic": {"warmup_s": 10}}
     long = {"episode": {"duration_s": 120}, "traffic": {"warmup_s": 150}}
@@ -198,8 +198,8 @@ def test_demo_refuses_a_users_batch_folder(tmp_path, run_cli):
 
 
 def test_a_folder_an_older_demo_made_starts_over(tmp_path):
-    from lanesim.batch import resolve
-    from lanesim.batch.run import FolderLock, check_folder
+    from lanesim.experiments.batch import resolve
+    from lanesim.experiments.batch.run import FolderLock, check_folder
 
     folder = _foreign_folder(tmp_path / "demo", purpose="demo")
     (folder / "notes.txt").write_text("the user's own file\n")
@@ -217,7 +217,7 @@ def test_a_folder_an_older_demo_made_starts_over(tmp_path):
 def test_resume_with_a_changed_checkpoint_is_refused(tmp_path, run_cli):
     import torch
 
-    from agents.checkpoint import BUNDLED_CHECKPOINT
+    from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT
 
     model = tmp_path / "model.pt"
     shutil.copyfile(BUNDLED_CHECKPOINT, model)

@@ -7,16 +7,16 @@ import sys
 
 import pytest
 
-from agents.dqn_config import DQNConfig, seed_preset
-from lanesim import config
-from lanesim.augment import Augmentation
-from lanesim.errors import LanesimError
-from lanesim.lanes.birdseye import BirdsEyeConfig
-from lanesim.lanes.camera import CameraConfig
-from lanesim.lanes.score import ScoreConfig
-from lanesim.render import RenderOptions
-from lanesim.roads import HighwaySpec
-from lanesim.sensor import RaySensor, SensorConfig
+from lanesim.agents.dqn.config import DQNConfig, seed_preset
+from lanesim.core import config
+from lanesim.core.errors import LanesimError
+from lanesim.observe.augment import Augmentation
+from lanesim.observe.lanes.birdseye_config import BirdsEyeConfig
+from lanesim.observe.lanes.camera import CameraConfig
+from lanesim.observe.lanes.score import ScoreConfig
+from lanesim.observe.render import RenderOptions
+from lanesim.observe.sensor import RaySensor, SensorConfig
+from lanesim.sim.roads import HighwaySpec
 
 BAD = [
     (Augmentation, {"worn_markings": 1.5},

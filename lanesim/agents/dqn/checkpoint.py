@@ -1,0 +1,156 @@
+"""DQN checkpoints: writing, loading safely, and checking the fit.
+
+A checkpoint is data, never code: it holds only tensors and plain Python values
+(dicts, lists, tuples, str, int, float, bool, None) and is loaded with
+``torch.load(..., weights_only=True)``, so a crafted file cannot run anything
+while it is read. Anything that is not a lanesim checkpoint — another pickle, a
+file of the wrong kind, a dict without its ``config`` — is refused as one
+:class:`~lanesim.core.errors.LanesimError` line. The greedy policy that drives
+from a checkpoint is :mod:`lanesim.agents.dqn.policy`.
+
+The observation's shapes must match the env's (:func:`check_signature`). What a
+shape cannot tell — the ground the image covers (``[observation] image_across_m``,
+``image_along_m``, ``image_ahead_fraction``; 80×80 whatever the extent) — is
+recorded as ``image_view`` and handed to the env an agent is evaluated in
+(:func:`policy_overrides`), like the observation parts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pickle
+import random
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.envs import scenario_overrides
+from lanesim.agents.shield import shield_config_for
+from lanesim.core.atomic import atomic_path
+from lanesim.core.bundled import checkpoint_path
+from lanesim.core.errors import LanesimError
+from lanesim.core.scenario import load_scenario
+
+CHECKPOINT_NAME = "checkpoint.pt"
+BUNDLED_CHECKPOINT = checkpoint_path("dqn_highway3_dense.pt")
+#: The bundled model that drives without SUMO's guard, behind its own safety layer
+#: (:mod:`lanesim.agents.shield`); the ``dqn_safe`` agent.
+SAFE_CHECKPOINT = checkpoint_path("dqn_safe_highway3_dense.pt")
+#: Bundled agent name → its checkpoint.
+BUNDLED = {"dqn": BUNDLED_CHECKPOINT, "dqn_safe": SAFE_CHECKPOINT}
+#: The image of a checkpoint that records none: the full frame's ground, ego centred
+#: (all there was before the extent could be set).
+LEGACY_IMAGE_VIEW = {"image_across_m": 0.0, "image_along_m": 0.0, "image_ahead_fraction": 0.5}
+FORMAT = "lanesim-dqn-1"
+REQUIRED = ("config", "observation_signature", "n_actions", "online")
+NOT_OURS_HINT = "give a file written by 'lanesim train'"
+
+
+def space_signature(space: gym.spaces.Dict) -> dict[str, list]:
+    """What a checkpoint must match: each observation key's shape and dtype."""
+    return {k: [list(s.shape), str(s.dtype)] for k, s in space.spaces.items()}
+
+
+def training_scenario(cfg):
+    """The scenario ``cfg``'s run trains in: its file with the config's env settings."""
+    return load_scenario(cfg.scenario, scenario_overrides(cfg))
+
+
+def image_view(cfg) -> dict[str, float]:
+    """The ground the image of ``cfg``'s training env covers, in metres (0s resolved)."""
+    obs = training_scenario(cfg).observation
+    across_m, along_m = obs.image_ground_m
+    return {"image_across_m": across_m, "image_along_m": along_m,
+            "image_ahead_fraction": obs.image_ahead_fraction}
+
+
+def shield_settings(cfg) -> dict[str, float]:
+    """The safety layer's settings for ``cfg``'s training scenario
+    (:mod:`lanesim.agents.shield`)."""
+    return dataclasses.asdict(shield_config_for(training_scenario(cfg)))
+
+
+def save_checkpoint(path: Path, learner, cfg, signature: dict, step: int, episode: int,
+                    epsilon: float, rng: np.random.Generator, n_actions: int) -> Path:
+    """Write atomically (:func:`lanesim.core.atomic.atomic_path`), plain types only."""
+    state = {
+        "format": FORMAT, "config": dataclasses.asdict(cfg),
+        "observation_signature": signature, "n_actions": int(n_actions),
+        "online": learner.online.state_dict(), "target": learner.target.state_dict(),
+        "optimizer": learner.optimizer.state_dict(), "updates": int(learner.updates),
+        "step": int(step), "episode": int(episode), "epsilon": float(epsilon),
+        "rng": {"numpy": rng.bit_generator.state, "python": random.getstate(),
+                "torch": torch.get_rng_state()},
+    }
+    if "image" in signature:
+        state["image_view"] = image_view(cfg)
+    if cfg.shield:  # the policy drives behind the same layer wherever it is loaded
+        state["shield"] = shield_settings(cfg)
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The checkpoint's contents (plus ``path``); refuses anything else in one line."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT_NAME
+    if not path.is_file():
+        raise LanesimError(path, "no such checkpoint", "give a checkpoint.pt or its folder")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:
+        # weights_only refuses any Python object (a class, a function): a checkpoint
+        # never holds one, and unpickling it would run the file's code.
+        what = ("it holds Python objects, which were not loaded"
+                if isinstance(err, pickle.UnpicklingError) and "Weights only" in str(err)
+                else type(err).__name__)
+        raise LanesimError(path, f"not a lanesim checkpoint ({what})", NOT_OURS_HINT) from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise LanesimError(path, "not a lanesim checkpoint", NOT_OURS_HINT)
+    missing = [key for key in REQUIRED if key not in state]
+    if missing:
+        raise LanesimError(path, f"checkpoint has no {', '.join(map(repr, missing))}",
+                           NOT_OURS_HINT)
+    if not isinstance(state["config"], dict):
+        raise LanesimError(path, "checkpoint's 'config' is not a table", NOT_OURS_HINT)
+    state["path"] = path
+    return state
+
+
+def checkpoint_config(state: dict) -> DQNConfig:
+    """The run's :class:`~lanesim.agents.dqn.config.DQNConfig`, checked by its rules; a checkpoint
+    from before the compact network's revisions were numbered holds revision 1, one from
+    before the pipelined learner updated inline."""
+    where = state.get("path", "checkpoint")
+    fields = {f.name for f in dataclasses.fields(DQNConfig)}
+    config = dict(state["config"])
+    unknown = sorted(set(config) - fields)
+    if unknown:
+        raise LanesimError(where, f"config has unknown keys {', '.join(unknown)}",
+                           "it was written by a newer lanesim; update lanesim")
+    config.setdefault("net_version", 1)
+    config.setdefault("learner_lag", 0)  # before the pipelined learner: updates inline
+    try:
+        return DQNConfig(**config)
+    except LanesimError as err:  # named after the file, not the 'train' command
+        raise LanesimError(where, f"config: {err.what}", err.hint) from None
+
+
+def check_signature(state: dict, space: gym.spaces.Dict, where: str) -> None:
+    """Refuse a checkpoint whose inputs the env does not provide in the same shape."""
+    wanted = state["observation_signature"]
+    have = space_signature(space)
+    for key, (shape, dtype) in wanted.items():
+        if key not in have:
+            raise LanesimError(where, f"checkpoint needs observation '{key}' that the env "
+                               "does not provide", f"enable [observation] {key} = true")
+        if have[key] != [shape, dtype]:
+            raise LanesimError(where, f"checkpoint expects '{key}' of shape {tuple(shape)} "
+                               f"{dtype}, the env gives {tuple(have[key][0])} {have[key][1]}",
+                               "use a scenario with the observation the model was trained on")

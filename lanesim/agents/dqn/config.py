@@ -1,0 +1,96 @@
+"""The DQN's hyperparameters: :class:`DQNConfig`, with the rules of every field.
+
+Part 1 of :mod:`lanesim.agents.dqn.train`, kept apart because it needs no torch: ``lanesim
+train`` derives its flags (names, types, help, choices) from these fields, as
+CleanRL derives its command line from its ``Args`` dataclass, and ``lanesim
+--help`` must not wait for torch to import. The fields are
+:func:`lanesim.core.config.option` s, so a config made in Python, from the command
+line or from a checkpoint's saved dict is checked by the same rules as a
+scenario file, and a bad value is one line naming the field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lanesim.core.config import check, not_allowed, option
+
+OBS_KINDS = ("image", "sensor", "both", "kinematics")
+COMPACT_VERSIONS = (1, 2)
+
+
+@dataclass
+class DQNConfig:
+    """Hyperparameters of one training run."""
+
+    scenario: str = option("highway3/dense", doc="scenario the agent trains on (bundled name "
+                           "or TOML path)")
+    obs: str = option("both", choices=OBS_KINDS, doc="inputs: 'image', 'sensor' or 'both' "
+                      "(plus the ego vector), or 'kinematics' (highway-env's table of the "
+                      "nearest vehicles, through an MLP, plus the ego vector)")
+    arch: str = option("compact", choices=("seed", "compact"), doc="network: 'seed' "
+                       "(Nature-DQN conv + LSTM 512) or 'compact' (CPU-friendly)")
+    dueling: bool = option(False, doc="dueling value/advantage head")
+    total_steps: int = option(200_000, min=1, doc="environment steps (decisions) to train "
+                              "for, over all envs")
+    num_envs: int = option(1, min=1, doc="parallel environments (AsyncVectorEnv, spawn)")
+    seed: int = option(0, min=0, doc="seeds torch, numpy, exploration and the environments")
+    buffer_size: int = option(100_000, min="batch_size", doc="replay memory capacity in "
+                              "transitions")
+    learning_starts: int = option(5_000, min=0, doc="Observing phase: random steps before the "
+                                  "first update")
+    train_frequency: int = option(4, min=1, doc="env steps per gradient update")
+    batch_size: int = option(32, min=1, doc="transitions per gradient update")
+    gamma: float = option(0.99, min=0.0, min_open=True, max=1.0, doc="discount factor")
+    n_step: int = option(1, min=1, max=20, doc="rewards summed per replayed transition before "
+                         "bootstrapping (n-step returns); a crash ends the sum, a time limit "
+                         "bootstraps from where it stopped")
+    learning_rate: float = option(2.5e-4, min=0.0, doc="Adam learning rate")
+    adam_eps: float = option(1.5e-4, min=0.0, doc="Adam epsilon (the seed preset uses the seed "
+                             "study's 1e-2)")
+    target_update_steps: int = option(2_000, min=1, doc="env steps between target-network "
+                                      "copies")
+    epsilon_start: float = option(1.0, min=0.0, max=1.0, doc="exploration rate at the start of "
+                                  "training")
+    epsilon_end: float = option(0.1, min=0.0, max="epsilon_start", doc="exploration rate at the "
+                                "end of the schedule")
+    epsilon_fraction: float = option(0.4, min=0.0, min_open=True, max=1.0, doc="fraction of "
+                                     "total_steps over which ε falls linearly")
+    max_grad_norm: float = option(10.0, min=0.0, min_open=True, doc="gradient clipping (L2 "
+                                  "norm)")
+    checkpoint_every: int = option(10_000, min=1, doc="env steps between checkpoints")
+    test_episodes: int = option(2, min=0, doc="greedy episodes in the Testing phase")
+    safety: str = option("sumo", choices=("sumo", "none"), doc="ego safety mode while "
+                         "training ('sumo' or 'none')")
+    shield: bool = option(False, doc="drive behind the agent's own safety layer "
+                          "(lanesim.agents.shield): actions its sensor finds unsafe are masked, in "
+                          "training and wherever the checkpoint drives; needs the sensor")
+    freeze_conv: bool = option(False, doc="keep the image convolutions fixed (transfer "
+                               "learning)")
+    net_version: int = option(2, choices=COMPACT_VERSIONS, doc="compact network revision: 1 "
+                              "the original (16c8s4-32c4s2 convs, 256 wide), 2 leaner (8c4s4-"
+                              "16c3s2 convs, 128 wide; 2-3x cheaper updates); checkpoints "
+                              "without it are 1")
+    learner_lag: int = option(0, min=0, max=10_000, doc="0: updates run between env steps; "
+                              "N (8 was measured): they run in a thread while the envs step "
+                              "in worker processes, and the envs act with weights N to N+3 "
+                              "updates old (same replay ratio, same result every run; "
+                              "lanesim.agents.dqn.pipeline)")
+    torch_threads: int = option(1, min=0, doc="learner's torch threads; 0: the cores the env "
+                                "processes leave free. 2 threads were 1.45x faster on an idle "
+                                "2-core machine but 5-10x slower on a busy one")
+
+    def __post_init__(self) -> None:
+        check(self, "train")
+        if self.shield and self.obs not in ("sensor", "both"):  # the layer reads the rays
+            raise not_allowed("train", "shield", self.shield, "false unless obs is 'sensor' "
+                              "or 'both' (the safety layer reads the ray sensor)")
+
+
+def seed_preset(**changes) -> DQNConfig:
+    """The seed study's values: replay 100k, 50k observing, target every 10k, ..."""
+    base = dict(arch="seed", buffer_size=100_000, learning_starts=50_000,
+                target_update_steps=10_000, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
+                adam_eps=1e-2, epsilon_start=1.0, epsilon_end=0.1)
+    base.update(changes)
+    return DQNConfig(**base)

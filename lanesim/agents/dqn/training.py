@@ -1,0 +1,243 @@
+"""A training run's bookkeeping, shared by the single-process and the distributed trainer.
+
+- :func:`resolve_config` — the run's config: a resumed run takes its saved one,
+  a run initialised from a checkpoint that network's revision; ``config.json``;
+- :class:`Run` — the learner and the counters (steps, episodes, the end of the
+  Observing phase), the update schedule, checkpoints, and the ``training.csv`` row of
+  each finished episode;
+- :func:`restore` — a resumed run's state (everything but the replay memory), or
+  transfer learning's starting weights;
+- :class:`TrainingLog` — ``training.csv``, TensorBoard scalars when tensorboard
+  is installed, and the learning-curve PNG.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import random
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from lanesim.agents.dqn.checkpoint import (
+    CHECKPOINT_NAME,
+    check_signature,
+    checkpoint_config,
+    load_checkpoint,
+    save_checkpoint,
+)
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.learner import Learner
+from lanesim.agents.dqn.replay import ReplayMemory
+from lanesim.core.atomic import atomic_open, atomic_path, write_text
+from lanesim.core.errors import LanesimError
+
+
+def resolve_config(cfg: DQNConfig, out: Path, resume: bool,
+                   init_from: str | None = None) -> DQNConfig:
+    """On resume the saved config wins (only a larger step budget is taken); a run
+    initialised from a checkpoint takes that checkpoint's network revision."""
+    if resume:
+        saved = checkpoint_config(load_checkpoint(out / CHECKPOINT_NAME))
+        cfg = dataclasses.replace(saved, total_steps=max(cfg.total_steps, saved.total_steps))
+    elif init_from:
+        source = checkpoint_config(load_checkpoint(init_from))
+        if source.arch == cfg.arch:
+            cfg = dataclasses.replace(cfg, net_version=source.net_version)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2))
+    return cfg
+
+
+@dataclass
+class Run:
+    """A training run's learner and counters, fresh or restored from a checkpoint."""
+
+    cfg: DQNConfig
+    learner: Learner
+    signature: dict
+    n_actions: int
+    rng: np.random.Generator
+    step: int = 0
+    episode: int = 0
+    observe_until: int = 0
+    ckpt_path: Path = Path()
+    #: (time, step, updates) when the loop started: the log's steps/s and updates/s.
+    _started: tuple[float, int, int] = field(default=(0.0, 0, 0), repr=False)
+
+    def checkpoint(self, epsilon: float) -> Path:
+        return save_checkpoint(self.ckpt_path, self.learner, self.cfg, self.signature,
+                               self.step, self.episode, epsilon, self.rng, self.n_actions)
+
+    def plan(self, memory: ReplayMemory, new_steps: int) -> tuple[int, bool]:
+        """Count ``new_steps`` env steps; the updates now due, and whether a target copy
+        follows them (the same schedule inline and in :mod:`lanesim.agents.dqn.pipeline`)."""
+        cfg = self.cfg
+        before, self.step = self.step, self.step + new_steps
+        if self.step < self.observe_until:
+            return 0, False
+        updates = self.step // cfg.train_frequency - max(before, self.observe_until) \
+            // cfg.train_frequency
+        sync = self.step // cfg.target_update_steps > before // cfg.target_update_steps
+        return (updates if memory.count >= cfg.batch_size else 0), sync
+
+    def maybe_update(self, memory: ReplayMemory, new_steps: int) -> float | None:
+        """The learner's share of work for ``new_steps`` env steps, done now."""
+        loss = None
+        updates, sync = self.plan(memory, new_steps)
+        for _ in range(updates):
+            loss = self.learner.update(memory.sample(self.cfg.batch_size, self.rng,
+                                                      gamma=self.cfg.gamma,
+                                                      n_step=self.cfg.n_step))
+        if sync:
+            self.learner.sync_target()
+        return loss
+
+    @property
+    def observing(self) -> bool:
+        return self.step < self.observe_until
+
+    def start_clock(self) -> None:
+        """The loop starts now: throughput in the log counts from here."""
+        self._started = (time.perf_counter(), self.step, self.learner.updates)
+
+    def log_episodes(self, tlog: TrainingLog, finished: list[dict], epsilon: float,
+                     loss: float, **columns) -> None:
+        """Count the episodes that just ended and log a ``training.csv`` row for each:
+        their KPIs, the counters, ε, the latest loss, throughput, and ``columns``."""
+        t_start, steps_start, updates_start = self._started
+        elapsed = max(time.perf_counter() - t_start, 1e-9)
+        for kpi in finished:
+            self.episode += 1
+            tlog.episode({
+                **kpi, "step": self.step, "episode": self.episode,
+                "epsilon": round(epsilon, 4), "loss": loss,
+                "steps_per_s": round((self.step - steps_start) / elapsed, 1),
+                "updates_per_s": round((self.learner.updates - updates_start) / elapsed, 1),
+                "phase": "observe" if self.observing else "train",
+                "actor": kpi["stream"], **columns})
+
+
+def restore(run: Run, observation_space: gym.spaces.Dict, resume: bool,
+            init_from: str | None, log) -> None:
+    """A resumed run gets everything back but the replay memory; a run started from
+    another checkpoint (transfer learning) gets its online weights."""
+    cfg = run.cfg
+    if resume:
+        state = load_checkpoint(run.ckpt_path)
+        check_signature(state, observation_space, str(run.ckpt_path))
+        learner = run.learner
+        learner.online.load_state_dict(state["online"])
+        learner.target.load_state_dict(state["target"])
+        learner.optimizer.load_state_dict(state["optimizer"])
+        learner.updates = state["updates"]
+        run.step, run.episode = state["step"], state["episode"]
+        run.rng.bit_generator.state = state["rng"]["numpy"]
+        random.setstate(state["rng"]["python"])
+        torch.set_rng_state(state["rng"]["torch"])
+        # The replay memory is not in the checkpoint (it would be hundreds of MB):
+        # refill part of it (acting at ε = 1, as any observing phase) before updating again.
+        run.observe_until = run.step + min(cfg.learning_starts, 2_000)
+    elif init_from:
+        init = load_checkpoint(init_from)
+        check_signature(init, observation_space, str(init_from))
+        try:
+            missing = run.learner.online.load_state_dict(init["online"], strict=False)
+        except RuntimeError:  # same names, other shapes: another network
+            raise LanesimError(init_from, "its network does not fit this run's",
+                               "train with the same --arch as the checkpoint") from None
+        run.learner.sync_target()
+        log(f"initialised from {init['path']} (not loaded: {missing.missing_keys or 'none'})")
+
+
+class TrainingLog:
+    """``training.csv``: one row per finished episode; plus the learning curve PNG."""
+
+    FIELDS = ["step", "episode", "return", "avg_speed_kmh", "distance_m", "overtakes",
+              "lane_changes", "collisions", "reason", "epsilon", "loss", "steps_per_s",
+              "updates_per_s", "phase", "actor", "actor_steps_per_s", "actor_restarts"]
+
+    def __init__(self, folder: Path, resume: bool, resume_step: int | None = None) -> None:
+        self.path = folder / "training.csv"
+        self.folder = folder
+        if not resume or not self.path.exists():
+            with self.path.open("w", newline="") as f:
+                csv.DictWriter(f, fieldnames=self.FIELDS).writeheader()
+        else:
+            self._rewrite(resume_step)
+        self.tb = None
+        try:  # TensorBoard is optional
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(str(folder / "tensorboard"))
+        except Exception:
+            self.tb = None
+        self.recent: deque = deque(maxlen=20)
+
+    def _rewrite(self, resume_step: int | None) -> None:
+        """Before a resumed run appends: drop the rows logged after the checkpoint it
+        resumes from (those episodes are run again, and would appear twice), and
+        give a log written by an older lanesim today's columns."""
+        with self.path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            fields = reader.fieldnames
+            rows = list(reader)
+        kept = [r for r in rows if resume_step is None or not r.get("step")
+                or int(float(r["step"])) <= resume_step]
+        if fields == self.FIELDS and len(kept) == len(rows):
+            return
+        with atomic_open(self.path, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.FIELDS)
+            writer.writeheader()
+            writer.writerows(self._pick(r) for r in kept)
+
+    def _pick(self, row: dict) -> dict:
+        # training.csv is a chosen digest of each episode (its KPI row has many more
+        # columns, which go to the batch reports): the columns are picked by name.
+        return {k: row.get(k, "") for k in self.FIELDS}
+
+    def episode(self, row: dict) -> None:
+        with self.path.open("a", newline="") as f:
+            csv.DictWriter(f, fieldnames=self.FIELDS).writerow(self._pick(row))
+        self.recent.append(row)
+        if self.tb is not None:
+            n = len(self.recent)
+            for key in ("avg_speed_kmh", "overtakes", "lane_changes", "return"):
+                self.tb.add_scalar(f"last{n}/{key}", sum(r[key] for r in self.recent) / n,
+                                   row["step"])
+
+    def plot(self) -> Path | None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import pandas as pd
+
+        df = pd.read_csv(self.path)
+        df = df[df["phase"].isin(("observe", "train"))]
+        if df.empty:
+            return None
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+        for ax, key, label in zip(axes, ("return", "avg_speed_kmh", "lane_changes"),
+                                  ("episode return", "mean speed (km/h)", "lane changes"),
+                                  strict=True):
+            ax.plot(df["step"], df[key], ".", alpha=0.3, color="tab:blue")
+            ax.plot(df["step"], df[key].rolling(20, min_periods=1).mean(), color="tab:red",
+                    label="mean of last 20")
+            ax.set_xlabel("environment steps")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        axes[0].legend()
+        fig.tight_layout()
+        path = self.folder / "learning_curve.png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
+        plt.close(fig)
+        return path

@@ -1,0 +1,437 @@
+"""Scenarios: one TOML file says which road, what traffic, which ego, how long.
+
+A scenario has the sections ``[network]``, ``[traffic]`` (with
+``[[traffic.vehicle_types]]``), ``[ego]``, ``[episode]``, ``[observation]`` and
+``[reward]``; every key is optional except the network. Bundled scenarios are
+named ``<road>/<scenario>`` (``highway3/dense``) and live next to their road in
+``lanesim/data/networks/``; any other path is a user's file, whose relative network path is
+resolved from the file's folder. Unknown keys and bad values are errors naming
+the file, the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from lanesim.core import config
+from lanesim.core.bundled import bundled_net_path, networks_root
+from lanesim.core.config import option
+from lanesim.core.errors import LanesimError
+
+#: The fidelity reference's SUMO step (``episode.reference = true``).
+REFERENCE_STEP_S = 0.1
+#: How far beyond the sensor's range a traffic window's edges must lie at least.
+WINDOW_MARGIN_M = 100.0
+#: highway-env's kinematics columns lanesim computes, and its default selection.
+KINEMATICS_FEATURES = ("presence", "x", "y", "vx", "vy", "heading", "cos_h", "sin_h")
+KINEMATICS_DEFAULT = ("presence", "x", "y", "vx", "vy", "cos_h", "sin_h")
+#: highway-env's occupancy-grid layers (all of them by default, as there).
+GRID_FEATURES = ("presence", "vx", "vy", "on_road")
+#: Range of a set image extent (observation.image_across_m / image_along_m; 0: derived).
+IMAGE_EXTENT_M = (10.0, 1000.0)
+#: The road under the observation image is rasterised at its finer axis' scale: the
+#: image's longer side at that scale may span this many pixels (render_size_px's limit).
+IMAGE_FINE_SIDE_PX = 2048
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    name: str = option("", doc="a bundled road (e.g. 'highway3'); or give 'path'")
+    path: str = option("", doc="a .net.xml file, relative to the scenario file")
+
+
+@dataclass(frozen=True)
+class VehicleTypeConfig:
+    id: str = option(doc="vehicle type id, e.g. 'car'")
+    share: float = option(doc="fraction of the background traffic", min=0.0, max=1.0,
+                          min_open=True)
+    vclass: str = option("passenger", doc="SUMO vehicle class",
+                         choices=("passenger", "truck", "bus", "motorcycle", "trailer"))
+    length_m: float = option(4.5, doc="vehicle length", min=1.0, max=30.0)
+    width_m: float = option(1.8, doc="vehicle width", min=0.5, max=3.0)
+    max_speed_mps: float = option(40.0, doc="top speed of the vehicle", min=1.0, max=80.0)
+    accel_mps2: float = option(2.6, doc="maximum acceleration", min=0.1, max=10.0)
+    decel_mps2: float = option(4.5, doc="comfortable deceleration", min=0.1, max=10.0)
+    speed_factor: float = option(1.0, doc="mean desired speed ÷ speed limit", min=0.2,
+                                 max=2.0)
+    speed_dev: float = option(0.1, doc="spread of the speed factor (std)", min=0.0, max=1.0)
+    sigma: float = option(0.5, doc="driver imperfection (Krauss sigma)", min=0.0, max=1.0)
+    tau_s: float = option(1.0, doc="desired time headway", min=0.1, max=5.0)
+    min_gap_m: float = option(2.5, doc="standstill gap", min=0.0, max=10.0)
+    lc_speed_gain: float = option(1.0, doc="eagerness to change lanes for speed (LC2013)",
+                                  min=0.0, max=100.0)
+    lc_keep_right: float = option(1.0, doc="eagerness to keep right (LC2013)", min=0.0,
+                                  max=100.0)
+
+
+def _default_vehicle_types() -> tuple[VehicleTypeConfig, ...]:
+    return (
+        VehicleTypeConfig(id="car", share=0.8, speed_factor=0.9, speed_dev=0.1),
+        VehicleTypeConfig(id="truck", share=0.2, vclass="truck", length_m=12.0, width_m=2.5,
+                          max_speed_mps=25.0, accel_mps2=1.0, decel_mps2=4.0,
+                          speed_factor=1.0, speed_dev=0.05),
+    )
+
+
+@dataclass(frozen=True)
+class WindowConfig:
+    """The ego-centred traffic window; both sides 0 (the default) simulate the whole road."""
+
+    behind_m: float = option(0.0, doc="keep vehicles up to this far behind the ego (0: whole "
+                             "road)", min=0.0, max=5000.0)
+    ahead_m: float = option(0.0, doc="keep vehicles up to this far ahead of the ego (0: whole "
+                            "road)", min=0.0, max=5000.0)
+
+    @property
+    def enabled(self) -> bool:
+        return self.behind_m > 0 and self.ahead_m > 0
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    density_veh_h_lane: float = option(800.0, doc="background demand per lane of each "
+                                       "source edge", min=0.0, max=3000.0)
+    source_density_veh_h_lane: dict[str, float] = option(
+        default_factory=dict, doc="per-source-edge demand overriding density_veh_h_lane")
+    warmup_s: float = option(120.0, doc="traffic runs this long before the ego enters",
+                             min=0.0, max=3600.0)
+    vehicle_types: tuple[VehicleTypeConfig, ...] = option(
+        default_factory=_default_vehicle_types, doc="the background vehicle mix")
+    window: WindowConfig = option(
+        default_factory=WindowConfig, doc="simulate only the ego's surroundings, e.g. "
+        "{ behind_m = 300, ahead_m = 600 } (lanesim.sim.window)")
+
+
+@dataclass(frozen=True)
+class EgoConfig:
+    route: tuple[str, ...] = option((), doc="edge ids; default: the longest source→sink path")
+    start_lane: int | str = option("random", doc="lane index (0 = rightmost) or 'random'")
+    depart_pos_m: float = option(100.0, doc="where on its first edge the ego enters",
+                                 min=0.0)
+    max_speed_mps: float = option(36.1, doc="the ego's top speed (and target-speed cap)",
+                                  min=1.0, max=80.0)
+    speed_step_mps: float = option(2.0, doc="target-speed change of FASTER/SLOWER",
+                                   min=0.1, max=20.0)
+    safety: str = option("sumo", doc="'sumo': SUMO's safety checks; 'none': commands as given",
+                         choices=("sumo", "none"))
+    length_m: float = option(4.5, doc="ego length", min=1.0, max=30.0)
+    width_m: float = option(1.8, doc="ego width", min=0.5, max=3.0)
+    accel_mps2: float = option(2.6, doc="ego maximum acceleration", min=0.1, max=10.0)
+    decel_mps2: float = option(4.5, doc="ego comfortable deceleration", min=0.1, max=10.0)
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    duration_s: float = option(120.0, doc="time limit after the ego enters (truncation)",
+                               min=1.0, max=36000.0)
+    step_length_s: float = option(0.5, doc="SUMO step; the decision interval must be a whole "
+                                  "number of steps (the reference: 0.1)", min=0.01, max=1.0)
+    decision_interval_s: float = option(0.5, doc="each action holds this long", min=0.01,
+                                        max=10.0)
+    reset: str = option("warm_state", doc="'warm_state': start from a cached warmed-up SUMO "
+                        "state (lanesim.sim.warm_states); 'warmup': simulate the warm-up each "
+                        "reset",
+                        choices=("warm_state", "warmup"))
+    warm_states: int = option(256, doc="warmed-up states per scenario; an episode starts from "
+                              "the one its seed hashes to, continued with its own SUMO seed",
+                              min=1, max=4096)
+    reference: bool = option(False, doc="run the fidelity reference instead: 0.1 s steps, the "
+                             "whole road, a simulated warm-up (ignores step_length_s, reset "
+                             "and traffic.window)")
+    lane_change_duration_s: float = option(2.0, doc="time a lane change takes (visible)",
+                                           min=0.0, max=10.0)
+    time_to_teleport_s: float = option(-1.0, doc="SUMO teleports stuck vehicles after "
+                                       "this; <= 0 never")
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    image: bool = option(True, doc="grayscale bird's-eye image stack")
+    sensor: bool = option(True, doc="360-ray occupancy sensor stack")
+    ego: bool = option(True, doc="ego state vector")
+    stack: int = option(4, doc="frames per stack (newest last)", min=1, max=16)
+    image_size_px: int = option(80, doc="observation image side", min=16, max=512)
+    render_size_px: int = option(320, doc="full-resolution frame side", min=64, max=2048)
+    metres_per_pixel: float = option(0.3125, doc="render scale of the full frame",
+                                     min=0.01, max=5.0)
+    image_across_m: float = option(0.0, doc="ground the image spans across the ego's heading "
+                                   "(0: the full frame's, render_size_px × metres_per_pixel)",
+                                   min=0.0, max=IMAGE_EXTENT_M[1])
+    image_along_m: float = option(0.0, doc="ground the image spans along the ego's heading "
+                                  "(0: the full frame's); pixels need not be square",
+                                  min=0.0, max=IMAGE_EXTENT_M[1])
+    image_ahead_fraction: float = option(0.5, doc="share of image_along_m in front of the "
+                                         "ego's centre (0.5: centred)", min=0.0, max=1.0)
+    sensor_range_m: float = option(100.0, doc="ray length; distances are ÷ this", min=1.0,
+                                   max=500.0)
+    sensor_road_edges: bool = option(False, doc="rays also stop at the road's outer edges")
+    lane_detection: bool = option(False, doc="run lane detection each decision")
+    # highway-env's observation types (lanesim.observe.highway_types), same meaning and
+    # normalisation; x is along the road at the ego, y to its right.
+    kinematics: bool = option(False, doc="highway-env Kinematics: the ego and its nearest "
+                              "vehicles × features, (vehicles_count, features) float32")
+    vehicles_count: int = option(15, doc="kinematics rows (the ego first)", min=1, max=100)
+    features: tuple[str, ...] = option(KINEMATICS_DEFAULT, doc="kinematics columns, any of "
+                                       + ", ".join(KINEMATICS_FEATURES))
+    see_behind: bool = option(False, doc="kinematics also lists vehicles more than two ego "
+                              "lengths behind (highway-env's default: no)")
+    perception_distance_m: float = option(200.0, doc="how far kinematics and "
+                                          "time_to_collision see; x is ÷ this", min=1.0,
+                                          max=500.0)
+    occupancy_grid: bool = option(False, doc="highway-env OccupancyGrid: grid_features × "
+                                  "cells around the ego, float32")
+    grid_size_m: tuple[float, ...] = option((-27.5, 27.5, -27.5, 27.5), doc="grid extent "
+                                            "[x_min, x_max, y_min, y_max] around the ego")
+    grid_step_m: tuple[float, ...] = option((5.0, 5.0), doc="cell size [x, y]")
+    grid_features: tuple[str, ...] = option(GRID_FEATURES, doc="grid layers, any of "
+                                            + ", ".join(GRID_FEATURES))
+    time_to_collision: bool = option(False, doc="highway-env TimeToCollision: (3 speeds, 3 "
+                                     "lanes, horizon ÷ decision interval) in [0, 1]")
+    ttc_horizon_s: float = option(10.0, doc="time_to_collision horizon", min=0.5, max=60.0)
+
+    @property
+    def image_ground_m(self) -> tuple[float, float]:
+        """(across, along) ground of the observation image, a 0 key resolved."""
+        full_m = self.render_size_px * self.metres_per_pixel
+        return self.image_across_m or full_m, self.image_along_m or full_m
+
+    @property
+    def reach_m(self) -> float:
+        """How far around the ego the enabled parts look (subscription, window keep-out)."""
+        reach = self.sensor_range_m
+        if self.image:  # its farthest corner
+            across, along = self.image_ground_m
+            ahead = max(self.image_ahead_fraction, 1 - self.image_ahead_fraction)
+            reach = max(reach, math.hypot(across / 2, along * ahead))
+        if self.kinematics or self.time_to_collision:
+            reach = max(reach, self.perception_distance_m)
+        if self.occupancy_grid:
+            x0, x1, y0, y1 = self.grid_size_m
+            reach = max(reach, math.hypot(max(-x0, x1), max(-y0, y1)) + 10.0)
+        return reach
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    speed_weight: float = option(1.0, doc="× ego speed ÷ ego max speed, each decision")
+    collision_penalty: float = option(-10.0, doc="added once on a collision", max=0.0)
+    lane_change_cost: float = option(-0.05, doc="added per lane change started", max=0.0)
+    lane_centre_weight: float = option(0.1, doc="× exp(-1.2·d) (AirSim), 0 below 2 m/s")
+    refused_action_cost: float = option(0.0, doc="added when a request is refused or "
+                                        "impossible", max=0.0)
+    headway_weight: float = option(0.0, doc="× max(0, 1 − headway ÷ headway_s) each "
+                                   "decision; headway = leader gap ÷ ego speed (0: off)",
+                                   max=0.0)
+    headway_s: float = option(1.5, doc="headway below which the headway term costs",
+                              min=0.1, max=10.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``network_file`` is resolved to an absolute path."""
+
+    name: str
+    source: Path | None
+    network_file: Path
+    network: NetworkConfig
+    traffic: TrafficConfig
+    ego: EgoConfig
+    episode: EpisodeConfig
+    observation: ObservationConfig
+    reward: RewardConfig
+
+    @property
+    def step_length_s(self) -> float:
+        """The SUMO step in force (the reference's 0.1 s when ``episode.reference``)."""
+        return REFERENCE_STEP_S if self.episode.reference else self.episode.step_length_s
+
+    @property
+    def steps_per_decision(self) -> int:
+        return round(self.episode.decision_interval_s / self.step_length_s)
+
+    @property
+    def reset_mode(self) -> str:
+        return "warmup" if self.episode.reference else self.episode.reset
+
+    @property
+    def window(self) -> WindowConfig | None:
+        """The traffic window in force, or None for the whole road."""
+        window = self.traffic.window
+        return window if window.enabled and not self.episode.reference else None
+
+    def replace(self, **sections) -> Scenario:
+        """A copy with whole sections or section keys changed, re-validated."""
+        table = merge_overrides(config.to_table(self), sections)
+        return from_table(table_only(table), self.name, self.source, _base_dir(self.source))
+
+
+def merge_overrides(*tables: dict) -> dict:
+    """Section-wise merge of ``{section: {key: value}}`` tables, later ones winning."""
+    out: dict = {}
+    for table in tables:
+        for section, values in table.items():
+            out.setdefault(section, {}).update(values)
+    return out
+
+
+_SECTIONS = {
+    "network": NetworkConfig, "traffic": TrafficConfig, "ego": EgoConfig,
+    "episode": EpisodeConfig, "observation": ObservationConfig, "reward": RewardConfig,
+}
+
+
+def table_only(table: dict) -> dict:
+    return {k: v for k, v in table.items() if k in _SECTIONS}
+
+
+def _base_dir(source: Path | None) -> Path:
+    return source.parent if source is not None else Path.cwd()
+
+
+def bundled_scenarios() -> list[str]:
+    """Names of every bundled scenario, e.g. ['highway3/dense', 'highway3/light', ...]."""
+    root = networks_root()
+    names = []
+    for road in sorted(p for p in root.iterdir() if p.is_dir()):
+        for file in sorted(road.iterdir()):
+            if file.name.endswith(".toml"):
+                names.append(f"{road.name}/{file.name.removesuffix('.toml')}")
+    return names
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> tuple[str, Path]:
+    """A bundled name ('highway3/dense') or a file path → (display name, file).
+
+    A file's display name — the ``scenario`` column of its rows — is its stem, however
+    the path is spelt, so ``run`` and ``batch`` label the same file alike.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix == ".toml" or path.exists():
+        return path.stem, path
+    parts = text.split("/")
+    if len(parts) == 2:
+        candidate = networks_root() / parts[0] / f"{parts[1]}.toml"
+        if candidate.is_file():
+            return text, candidate
+    raise LanesimError(text, "no such scenario",
+                       f"give a .toml file or one of: {', '.join(bundled_scenarios())}")
+
+
+def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Scenario:
+    """Read and validate a scenario; ``overrides`` are merged per section first."""
+    name, path = resolve_scenario_path(name_or_path)
+    table = config.read_toml(path)
+    for section, values in (overrides or {}).items():
+        if not isinstance(values, dict):
+            raise LanesimError(path, f"override for '{section}' is not a table",
+                               "give overrides as {section: {key: value}}")
+        table.setdefault(section, {}).update(values)
+    return from_table(table, name, path.resolve(), path.resolve().parent)
+
+
+def from_table(table: dict, name: str, source: Path | None, base_dir: Path) -> Scenario:
+    where = str(source) if source else name
+    unknown = [k for k in table if k not in _SECTIONS]
+    if unknown:
+        raise LanesimError(where, f"unknown section '[{unknown[0]}]'",
+                           f"allowed: {', '.join(f'[{s}]' for s in _SECTIONS)}")
+    sections = {}
+    for key, cls in _SECTIONS.items():
+        value = table.get(key, {})
+        if not isinstance(value, dict):
+            raise LanesimError(where, f"'{key}' must be a table", f"write it as [{key}]")
+        sections[key] = config.build(cls, value, f"{where}::{key}")
+    traffic: TrafficConfig = sections["traffic"]
+    shares = sum(v.share for v in traffic.vehicle_types)
+    if traffic.vehicle_types and abs(shares - 1.0) > 1e-6:
+        raise LanesimError(where, f"traffic.vehicle_types shares add up to {shares:g}",
+                           "make the shares add up to 1")
+    ids = [v.id for v in traffic.vehicle_types]
+    if len(set(ids)) != len(ids) or "ego" in ids:
+        raise LanesimError(where, "traffic.vehicle_types ids must be unique and not 'ego'",
+                           "rename the duplicated type")
+    ego: EgoConfig = sections["ego"]
+    if isinstance(ego.start_lane, str) and ego.start_lane != "random":
+        raise LanesimError(where, f"ego.start_lane = {ego.start_lane!r} is not allowed",
+                           "give a lane index (0 = rightmost) or 'random'")
+    episode: EpisodeConfig = sections["episode"]
+    step_s = REFERENCE_STEP_S if episode.reference else episode.step_length_s
+    steps = episode.decision_interval_s / step_s
+    if round(steps) < 1 or abs(steps - round(steps)) > 1e-6:
+        key = "the reference's step" if episode.reference else "episode.step_length_s"
+        raise LanesimError(where, f"episode.decision_interval_s = "
+                           f"{episode.decision_interval_s:g} is not a whole number of SUMO "
+                           f"steps of {step_s:g} s ({key})",
+                           f"make it a multiple of {step_s:g} s")
+    window: WindowConfig = traffic.window
+    if (window.behind_m > 0) != (window.ahead_m > 0):
+        raise LanesimError(where, "traffic.window needs both behind_m and ahead_m",
+                           "give both (e.g. { behind_m = 300, ahead_m = 600 }) or neither")
+    _check_observation(sections["observation"], where)
+    reach_m = sections["observation"].reach_m + WINDOW_MARGIN_M
+    if window.enabled and min(window.behind_m, window.ahead_m) < reach_m:
+        raise LanesimError(where, f"traffic.window sides must be at least {reach_m:g} m",
+                           "vehicles enter at the window's edges: keep them out of sensor "
+                           f"range ({WINDOW_MARGIN_M:g} m beyond observation.sensor_range_m)")
+    network_file = _network_file(sections["network"], where, base_dir)
+    return Scenario(name=name, source=source, network_file=network_file, **sections)
+
+
+def _check_observation(obs: ObservationConfig, where: str) -> None:
+    lo, hi = IMAGE_EXTENT_M
+    for key in ("image_across_m", "image_along_m"):
+        value = getattr(obs, key)
+        if 0 < value < lo:
+            raise LanesimError(where, f"observation.{key} = {value!r} is out of range",
+                               f"give 0 (the full frame's extent) or {lo:g} to {hi:g} m")
+    across, along = obs.image_ground_m
+    side_px = max(across, along) / min(across, along) * obs.image_size_px
+    if side_px > IMAGE_FINE_SIDE_PX:
+        raise LanesimError(where, f"observation image of {across:g} m × {along:g} m at "
+                           f"image_size_px = {obs.image_size_px} is too elongated",
+                           "its road is drawn at the finer axis' scale, where the longer "
+                           f"side would be {side_px:.0f} px; keep longer ÷ shorter × "
+                           f"image_size_px ≤ {IMAGE_FINE_SIDE_PX}")
+    for key, allowed in (("features", KINEMATICS_FEATURES), ("grid_features", GRID_FEATURES)):
+        value = getattr(obs, key)
+        bad = [f for f in value if f not in allowed] or ([] if value else ["(none)"])
+        if bad or len(set(value)) != len(value):
+            raise LanesimError(where, f"observation.{key} = {list(value)!r} is not allowed",
+                               f"give distinct names from {', '.join(allowed)}")
+    x0, x1, y0, y1 = (*obs.grid_size_m, 0, 0, 0, 0)[:4]
+    if len(obs.grid_size_m) != 4 or x0 >= x1 or y0 >= y1:
+        raise LanesimError(where, f"observation.grid_size_m = {list(obs.grid_size_m)!r} is not "
+                           "allowed", "give [x_min, x_max, y_min, y_max] with min < max")
+    steps = obs.grid_step_m
+    if len(steps) != 2 or min(steps) <= 0 or x1 - x0 < steps[0] or y1 - y0 < steps[1]:
+        raise LanesimError(where, f"observation.grid_step_m = {list(steps)!r} is not allowed",
+                           "give [x, y] cell sizes > 0 and no larger than the grid")
+
+
+def _network_file(network: NetworkConfig, where: str, base_dir: Path) -> Path:
+
+    if bool(network.name) == bool(network.path):
+        raise LanesimError(where, "[network] needs exactly one of 'name' or 'path'",
+                           "name = 'highway3' for a bundled road, path = 'my.net.xml' for yours")
+    if network.name:
+        return bundled_net_path(network.name)
+    path = (base_dir / network.path).resolve()
+    if not path.is_file():
+        raise LanesimError(where, f"network.path: no such file {path}",
+                           "give the .net.xml path relative to the scenario file")
+    return path
+
+
+def describe(cls: type = Scenario) -> list[tuple[str, str, object, str]]:
+    """(section, key, default, doc) for every scenario key, for docs and --help."""
+    rows = []
+    for section, section_cls in _SECTIONS.items():
+        for f in dataclasses.fields(section_cls):
+            default = f.default if f.default is not dataclasses.MISSING else (
+                f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+            rows.append((section, f.name, config.to_table(default), f.metadata.get("doc", "")))
+    return rows

@@ -1,0 +1,415 @@
+"""One running SUMO simulation, seen from the ego vehicle.
+
+:class:`Simulation` owns the connection to SUMO: it starts SUMO with explicit
+options, reloads it for each new episode (``load``, about 10 ms, instead of a
+restart), inserts and commands the ego, and after every decision hands back a
+:class:`Snapshot` of the ego and its neighbourhood read from subscriptions
+(one context subscription for the neighbours, one variable subscription for the
+ego) rather than per-vehicle getters.
+
+Backends: ``libsumo`` runs SUMO in this process (fastest); ``traci`` talks to
+a SUMO (or sumo-gui) process over a socket. libsumo allows one simulation per
+process (sumo#7694), so the default, ``auto``, takes libsumo when it is free
+and TraCI when another simulation of this process holds it (one
+:class:`SecondSimulationWarning`): an evaluation env beside a training env,
+``check_env``'s render check and notebooks just work. The choice is made at
+each cold start, so closing the libsumo simulation frees libsumo for the next
+one. An explicit ``libsumo`` start while libsumo is taken is an error. Fast
+parallel simulations belong in separate processes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from lanesim.core.errors import LanesimError, SumoError
+from lanesim.sim.sumo.binaries import binary
+from lanesim.sim.sumo.types import Collision, EgoState, Neighbours, Snapshot
+
+Backend = Literal["auto", "libsumo", "traci"]
+BACKENDS: tuple[str, ...] = ("auto", "libsumo", "traci")
+SafetyMode = Literal["sumo", "none"]
+
+# TraCI variable ids (traci.constants); spelled out so that reading the
+# subscription results does not depend on which backend module is loaded.
+_SPEED, _POSITION, _ANGLE, _LENGTH, _WIDTH = 0x40, 0x42, 0x43, 0x44, 0x4D
+_TYPE, _ROAD_ID, _LANE_ID, _LANE_INDEX, _LANE_POSITION = 0x4F, 0x50, 0x51, 0x52, 0x56
+_DISTANCE, _LATERAL_LANE_POSITION, _LEADER = 0x84, 0xB8, 0x68
+_CMD_GET_VEHICLE_VARIABLE = 0xA4
+
+_NEIGHBOUR_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID,
+                   _LANE_POSITION, _TYPE]
+_EGO_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID, _LANE_ID,
+             _LANE_POSITION, _LATERAL_LANE_POSITION, _DISTANCE]
+
+#: Speed-mode and lane-change-mode bit sets per safety mode (SUMO's TraCI docs).
+#: "sumo": all safe-speed checks (31); lane changes only on request, checked
+#: against the gaps of others (512), plus strategic changes that do not
+#: conflict with a request (1) so the ego is not stranded where its lane ends.
+#: "none": physical acceleration limits only (6) and requests executed as
+#: given (1 keeps the strategic changes), so collisions can happen.
+_SPEED_MODE = {"sumo": 31, "none": 6}
+_LANE_CHANGE_MODE = {"sumo": 513, "none": 1}
+#: SUMO driving the ego itself (the `sumo` baseline): its default modes. The
+#: `keep_lane` baseline keeps SUMO's speed control but only the strategic lane
+#: changes a route forces (where its lane ends), none for speed or courtesy.
+_SUMO_DRIVER_LANE_CHANGE_MODE = {"sumo_driver": 1621, "sumo_keep_lane": 1}
+
+_labels = itertools.count()
+
+
+class SecondSimulationWarning(UserWarning):
+    """``backend="auto"`` found libsumo taken in this process and fell back to TraCI."""
+
+
+def libsumo_in_use() -> bool:
+    """Whether a libsumo simulation is loaded in this process (SUMO's own record)."""
+    import libsumo
+
+    return bool(libsumo.simulation.isLoaded())
+
+
+def sumo_version() -> str:
+    """SUMO's version string, e.g. '1.28.0', read from the pinned wheel."""
+    from importlib.metadata import version
+
+    return version("eclipse-sumo")
+
+
+@dataclass(frozen=True)
+class SumoConfig:
+    """Every SUMO option lanesim sets; nothing is left to SUMO's defaults silently."""
+
+    net_file: Path
+    route_files: tuple[Path, ...]
+    seed: int
+    step_length_s: float = 0.1
+    lane_change_duration_s: float = 2.0
+    #: Non-positive disables teleports (SUMO's convention); teleports are counted anyway.
+    time_to_teleport_s: float = -1.0
+    collision_action: str = "warn"
+    begin_s: float = 0.0
+    #: A saved state (``Simulation.save_state``) to start from instead of ``begin_s``.
+    load_state: Path | None = None
+    extra_args: tuple[str, ...] = ()
+
+    def args(self) -> list[str]:
+        state = ["--load-state", str(self.load_state)] if self.load_state else []
+        return [*state,
+            "--net-file", str(self.net_file),
+            "--route-files", ",".join(str(p) for p in self.route_files),
+            "--seed", str(int(self.seed)),
+            "--step-length", f"{self.step_length_s:g}",
+            "--lanechange.duration", f"{self.lane_change_duration_s:g}",
+            "--time-to-teleport", f"{self.time_to_teleport_s:g}",
+            "--collision.action", self.collision_action,
+            "--collision.check-junctions", "true",
+            "--begin", f"{self.begin_s:g}",
+            "--no-step-log", "true",
+            "--no-warnings", "true",
+            "--duration-log.disable", "true",
+            *self.extra_args,
+        ]
+
+
+class Simulation:
+    """Owns one SUMO run; start with :meth:`start`, reset with :meth:`start` again.
+
+    ``backend="libsumo"`` runs SUMO in this process; ``backend="traci"`` talks
+    to a SUMO (or, with ``gui=True``, sumo-gui) process over a socket;
+    ``backend="auto"`` (the default) picks libsumo when no other simulation of
+    this process holds it, else TraCI. :attr:`backend` is the one in use while
+    running (the requested one before the first start).
+    """
+
+    def __init__(self, backend: Backend = "auto", gui: bool = False) -> None:
+        if backend not in BACKENDS:
+            raise LanesimError("backend", f"unknown SUMO backend {backend!r}",
+                               f"use one of {', '.join(map(repr, BACKENDS))}")
+        if gui and backend == "libsumo":
+            raise LanesimError("backend", "sumo-gui needs the TraCI backend",
+                               "pass backend='traci' (or 'auto') with gui=True")
+        self.requested_backend = backend
+        self.backend = backend
+        self.gui = gui
+        self._api = None  # libsumo module or a traci connection
+        self._traci_label: str | None = None
+        self._ego_id: str | None = None
+        self.config: SumoConfig | None = None
+
+    # -- lifecycle -----------------------------------------------------------
+
+    @property
+    def running(self) -> bool:
+        return self._api is not None
+
+    def start(self, config: SumoConfig) -> None:
+        """Start SUMO, or reload the running one with a new configuration."""
+        self._ego_id = None
+        if self._api is not None:
+            try:
+                self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
+            except SumoError:
+                self.close()
+                raise
+            self.config = config
+            return
+        self.backend = self._choose_backend()
+        if self.backend == "libsumo":
+            import libsumo
+
+            if libsumo.simulation.isLoaded():
+                raise LanesimError(
+                    "libsumo", "a SUMO simulation is already running in this process",
+                    "libsumo allows one simulation per process (sumo#7694); close it "
+                    "first or use separate processes")
+            try:
+                self._guard(lambda: libsumo.start([binary("sumo"), *config.args()]),
+                            "starting SUMO")
+            except SumoError:
+                _close_quietly(libsumo)  # a failed start can leave libsumo half-loaded
+                raise
+            self._api = libsumo
+        else:
+            label = f"lanesim-{next(_labels)}"
+            cmd = [binary("sumo-gui" if self.gui else "sumo"), *config.args()]
+            if self.gui:
+                cmd += ["--start", "true", "--quit-on-end", "true"]
+            self._api = self._guard(lambda: _connect_traci(cmd, label), "starting SUMO")
+            self._traci_label = label
+        self.config = config
+
+    def _choose_backend(self) -> str:
+        if self.requested_backend != "auto":
+            return self.requested_backend
+        if self.gui:
+            return "traci"
+        if not libsumo_in_use():
+            return "libsumo"
+        # The message is constant and raised from here, so Python shows it once per process.
+        warnings.warn(
+            "libsumo is already running a simulation in this process (one per process, "
+            "sumo#7694): further simulations use TraCI (a SUMO process over a socket, "
+            "slower, same results); close the first one to free libsumo",
+            SecondSimulationWarning, stacklevel=1)
+        return "traci"
+
+    def close(self) -> None:
+        """Close SUMO (freeing libsumo); calling it again, or before start, does nothing."""
+        api, self._api = self._api, None
+        self._ego_id = None
+        self.backend = self.requested_backend  # an "auto" restart chooses again
+        if api is not None:
+            _close_quietly(api)
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _guard(self, call, doing: str):
+        """Run a SUMO call, turning SUMO's exceptions into SumoError with its message."""
+        try:
+            return call()
+        except LanesimError:
+            raise
+        except Exception as err:  # libsumo.TraCIException, traci.FatalTraCIError, ...
+            message = str(err).strip() or type(err).__name__
+            raise SumoError("sumo", f"{doing}: {message}",
+                            "see SUMO's message; check the network and route files") from err
+
+    @property
+    def api(self):
+        if self._api is None:
+            raise LanesimError("simulation", "SUMO is not running", "call start() first")
+        return self._api
+
+    # -- time ----------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        return float(self.api.simulation.getTime())
+
+    def advance(self, steps: int) -> Snapshot:
+        """Run ``steps`` SUMO steps, collecting collisions, teleports and arrival.
+
+        One SUMO call when there is no ego yet (the warm-up) or one step per
+        decision. With several steps per decision they are run one by one:
+        SUMO lists only the last step's collisions, and a brief one in between
+        must not be missed.
+        """
+        api = self.api
+        ego = self._ego_id
+        if ego is None:
+            step_s = self.config.step_length_s if self.config else 0.1
+            target = api.simulation.getTime() + steps * step_s
+            self._guard(lambda: api.simulationStep(target), "stepping SUMO")
+            return self.snapshot([], False, False)
+        collisions: list[Collision] = []
+        teleported = arrived = False
+        for _ in range(steps):
+            self._guard(api.simulationStep, "stepping SUMO")
+            for c in api.simulation.getCollisions():
+                if c.collider == ego or c.victim == ego:
+                    other = c.victim if c.collider == ego else c.collider
+                    collisions.append(Collision(other, c.type, c.collider == ego))
+            if ego in api.simulation.getStartingTeleportIDList():
+                teleported = True
+            if ego in api.simulation.getArrivedIDList():
+                arrived = True
+                break
+        return self.snapshot(collisions, teleported, arrived)
+
+    def save_state(self, path: Path) -> None:
+        """Save the whole simulation state (vehicles, flows, time) for ``load_state``."""
+        self._guard(lambda: self.api.simulation.saveState(str(path)), "saving SUMO's state")
+
+    # -- ego -----------------------------------------------------------------
+
+    def add_ego(self, ego_id: str, route_edges: tuple[str, ...], type_id: str,
+                lane_index: int, depart_pos_m: float, context_range_m: float = 100.0,
+                max_wait_s: float = 120.0) -> Snapshot:
+        """Insert the ego and step until SUMO has placed it; then subscribe.
+
+        SUMO delays an insertion while the spot is occupied; waiting longer than
+        ``max_wait_s`` is an error (the scenario is too dense at that spot).
+        """
+        api = self.api
+        route_id = f"{ego_id}_route"
+        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding the ego route")
+        self._guard(
+            lambda: api.vehicle.add(ego_id, route_id, typeID=type_id, depart="now",
+                                    departLane=str(lane_index), departPos=f"{depart_pos_m:g}",
+                                    departSpeed="max"),
+            "adding the ego")
+        step_s = self.config.step_length_s if self.config else 0.1
+        for _ in range(int(max_wait_s / step_s) + 1):
+            self._guard(api.simulationStep, "stepping SUMO")
+            if ego_id in api.simulation.getDepartedIDList():
+                break
+        else:
+            raise SumoError("ego", f"SUMO could not insert the ego within {max_wait_s:g} s",
+                            "lower the traffic density or move the ego's depart position")
+        self._ego_id = ego_id
+        api.vehicle.subscribe(ego_id, _EGO_VARS)
+        api.vehicle.subscribeLeader(ego_id, context_range_m)
+        api.vehicle.subscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE, context_range_m,
+                                     _NEIGHBOUR_VARS)
+        return self.snapshot([], False, False)
+
+    def set_control(self, mode: SafetyMode | Literal["sumo_driver", "sumo_keep_lane"]) -> None:
+        """Who decides: the agent with or without SUMO's safety checks, or SUMO itself."""
+        api, ego = self.api, self._require_ego()
+        if mode in _SUMO_DRIVER_LANE_CHANGE_MODE:
+            api.vehicle.setSpeedMode(ego, _SPEED_MODE["sumo"])
+            api.vehicle.setLaneChangeMode(ego, _SUMO_DRIVER_LANE_CHANGE_MODE[mode])
+            api.vehicle.setSpeed(ego, -1)  # hand speed back to the car-following model
+            return
+        if mode not in _SPEED_MODE:
+            raise LanesimError("ego.safety", f"unknown safety mode {mode!r}",
+                               "use 'sumo' or 'none'")
+        api.vehicle.setSpeedMode(ego, _SPEED_MODE[mode])
+        api.vehicle.setLaneChangeMode(ego, _LANE_CHANGE_MODE[mode])
+
+    def set_target_speed(self, speed_mps: float) -> None:
+        self.api.vehicle.setSpeed(self._require_ego(), float(speed_mps))
+
+    def change_lane(self, direction: int, hold_s: float) -> None:
+        """Ask for a lane change left (+1) or right (-1); the request lasts ``hold_s``."""
+        self.api.vehicle.changeLaneRelative(self._require_ego(), int(direction), float(hold_s))
+
+    def _require_ego(self) -> str:
+        if self._ego_id is None:
+            raise LanesimError("simulation", "no ego vehicle", "call add_ego() first")
+        return self._ego_id
+
+    # -- reading -------------------------------------------------------------
+
+    def snapshot(self, collisions: list[Collision], teleported: bool,
+                 arrived: bool) -> Snapshot:
+        api, ego_id = self.api, self._ego_id
+        time_s = float(api.simulation.getTime())
+        if ego_id is None or arrived:
+            return Snapshot(time_s, None, Neighbours.empty(), collisions, teleported, arrived)
+        own = api.vehicle.getSubscriptionResults(ego_id)
+        if not own or _POSITION not in own:
+            # The ego left the network (or is mid-teleport): no state to read.
+            return Snapshot(time_s, None, Neighbours.empty(), collisions, teleported, arrived)
+        leader = own.get(_LEADER)
+        leader_id, leader_gap = (leader if leader and leader[0] else (None, math.inf))
+        x, y = own[_POSITION]
+        ego = EgoState(
+            x_m=x, y_m=y, angle_deg=own[_ANGLE], speed_mps=own[_SPEED],
+            length_m=own[_LENGTH], width_m=own[_WIDTH], lane_index=own[_LANE_INDEX],
+            lane_id=own[_LANE_ID], road_id=own[_ROAD_ID], lane_pos_m=own[_LANE_POSITION],
+            lateral_offset_m=own[_LATERAL_LANE_POSITION], odometer_m=own[_DISTANCE],
+            leader_id=leader_id, leader_gap_m=float(leader_gap),
+        )
+        context = api.vehicle.getContextSubscriptionResults(ego_id) or {}
+        context.pop(ego_id, None)
+        return Snapshot(time_s, ego, _neighbours(context), collisions, teleported, arrived)
+
+
+def _connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
+    """Start a SUMO process and connect to it.
+
+    traci.start polls the port once a second and prints each retry on stdout;
+    polling briefly and quietly here makes a TraCI start ~1 s faster.
+    """
+    import subprocess
+    import time
+
+    import traci
+    from sumolib.miscutils import getFreeSocketPort
+
+    port = getFreeSocketPort()
+    process = subprocess.Popen([*cmd, "--remote-port", str(port)],
+                               stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return traci.connect(port, numRetries=0, proc=process, label=label)
+        except traci.TraCIException:  # SUMO exited (bad input): its message is on stderr
+            raise
+        except traci.FatalTraCIError:
+            if process.poll() is not None:
+                raise traci.TraCIException("SUMO exited before TraCI could connect") from None
+            if time.monotonic() > deadline:
+                process.kill()
+                raise
+            time.sleep(0.02)
+
+
+def _close_quietly(api) -> None:
+    try:
+        api.close()
+    except Exception:  # already gone (SUMO ended or crashed): nothing left to close
+        pass
+
+
+def _neighbours(context: dict) -> Neighbours:
+    if not context:
+        return Neighbours.empty()
+    ids = tuple(sorted(context))  # sorted: the same order on every run
+    rows, road_ids, type_ids = [], [], []
+    for vid in ids:
+        r = context[vid]
+        x, y = r[_POSITION]
+        rows.append((x, y, r[_ANGLE], r[_SPEED], r[_LENGTH], r[_WIDTH], r[_LANE_POSITION],
+                     r[_LANE_INDEX]))
+        road_ids.append(r[_ROAD_ID])
+        type_ids.append(r[_TYPE])
+    table = np.array(rows, dtype=float).T.copy()  # one row per quantity
+    return Neighbours(ids=ids, front_xy_m=np.ascontiguousarray(table[:2].T),
+                      angle_deg=table[2],
+                      speed_mps=table[3], length_m=table[4], width_m=table[5],
+                      lane_pos_m=table[6], lane_index=table[7].astype(int),
+                      road_ids=tuple(road_ids), type_ids=tuple(type_ids))

@@ -1,0 +1,433 @@
+"""The ego-centred traffic window: SUMO simulates only the ego's surroundings.
+
+With ``[traffic] window = { behind_m, ahead_m }`` the episode starts from the
+whole road's warmed-up traffic as usual, and then SUMO keeps only the vehicles
+between ``behind_m`` behind and ``ahead_m`` ahead of the ego, measured along
+the ego's route. (With warm-state resets the saved state already holds only
+the window around the ego's start, plus ``TRIM_MARGIN_M``: :meth:`TrafficWindow.trim`
+takes the rest out before it is saved, and they start the episode as ghosts.)
+A vehicle that leaves that stretch is not forgotten: it is
+taken out of SUMO and becomes a *ghost* that goes on at the speed it had, along
+its own route (a ghost on an on-ramp goes on along the ramp). A ghost whose
+position comes back inside the window — the ego caught up with a slower one
+ahead, or a faster one behind caught up with the ego — is put back into SUMO
+there, with its own type, lane, speed and speed factor. The traffic SUMO
+simulates therefore starts as the full road's and keeps being fed by the very
+vehicles that would have crossed the window's edges, the road's own new
+arrivals included (they start as ghosts at their entry), while the cost
+follows the ego's surroundings instead of the road's length.
+
+Two approximations, checked by ``lanesim/experiments/fidelity.py`` against the whole road.
+Outside the window a ghost on the ego's road drifts, with a time constant of
+``GHOST_RELAX_S``, to the mean speed SUMO's vehicles drive in its lane inside
+the window (it never drives through a slower ghost ahead in its lane: it
+falls in behind it). A ghost that kept the speed it left with instead froze
+one moment of stop-and-go traffic for the rest of the episode: slow ghosts
+ahead that the ego later caught up with added 12 % to the vehicles a
+``keep_lane`` ego overtakes (README, fidelity guard). And a vehicle near the
+front edge has lost its real leader, so within ``FRONT_HOLD_M`` of the edge it
+follows the nearest ghost ahead in its lane (held to that ghost's speed while it
+is close) instead of speeding away. Vehicles are put back only at least the
+observation's reach + 20 m from the ego (the scenario refuses a window closer
+than the sensor range + 100 m), so none appears in view. SUMO inserts a
+returning vehicle only where it fits; one that does not fit stays a ghost and
+tries again at the next upkeep a safe gap further on, as a vehicle queued behind
+the window's edge would.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lanesim.core.scenario import WindowConfig
+from lanesim.sim.network import RoadNetwork
+from lanesim.sim.sumo import EgoState, Simulation
+from lanesim.sim.sumo.vehicles import BackgroundVehicles
+from lanesim.sim.warm_states import WarmGhosts
+
+#: How often (simulated seconds) vehicles are taken out and put back: every
+#: 2 s passes the fidelity guard as every 1 s did (README; on 640 paired seeds
+#: it moved no criterion by more than 2 %) at half the upkeep.
+MAINTAIN_EVERY_S = 2.0
+#: Vehicles this close to the window's front follow the ghosts ahead of them.
+FRONT_HOLD_M = 150.0
+#: Ghosts further than this outside the window are dropped: they cannot come back
+#: within any episode (the relative speeds of traffic are tens of m/s at most).
+GHOST_REACH_M = 3000.0
+#: The gap a ghost keeps to the ghost ahead in its lane: standstill gap + headway.
+GHOST_GAP_M, GHOST_HEADWAY_S = 7.5, 1.0
+#: A vehicle near the front follows a ghost ahead closer than gap + this × its speed.
+FOLLOW_HEADWAY_S = 3.0
+#: Time constant (s) of a ghost's drift to its lane's mean speed in the window:
+#: 10 s overshot (the traffic around a keep_lane ego 5 % thinner), keeping the
+#: speed (no drift) gave 12 % more overtakes; 30 s passes the fidelity guard.
+GHOST_RELAX_S = 30.0
+#: Lane keys are ``group * LANE_KEY_GROUP + lane index``; group 0 is the ego's road.
+LANE_KEY_GROUP = 64
+#: A warmed-up state trimmed for the window keeps this much more road on each
+#: side than the window (the ego enters a step or more later; the first upkeep
+#: takes out what has left by then).
+TRIM_MARGIN_M = 50.0
+
+
+class RouteCoordinates:
+    """Distance along the ego's route for a place on any edge of the network.
+
+    Edges of the route have their route offset. An edge that leads onto the
+    route (an on-ramp) is placed so that its traffic reaches the route where
+    it joins it; an edge that leaves the route (an off-ramp) continues from
+    where it leaves. Edges that neither reach nor leave the route (the other
+    carriageway) have no position.
+    """
+
+    def __init__(self, network: RoadNetwork, route: tuple[str, ...]) -> None:
+        self.route_edges = frozenset(route)
+        self.start_m: dict[str, float] = dict(network.route_offsets_m(route))
+        edges = network.edges
+        # Upstream: the shortest way from each edge's start onto the route.
+        predecessors: dict[str, list[str]] = {e: [] for e in edges}
+        for edge in edges.values():
+            for out in edge.outgoing:
+                if out in predecessors:
+                    predecessors[out].append(edge.id)
+        to_route = {e: (0.0, self.start_m[e]) for e in route}
+        queue = [(0.0, e) for e in route]
+        while queue:
+            dist, e = heapq.heappop(queue)
+            if dist > to_route[e][0]:
+                continue
+            for p in predecessors[e]:
+                if p in self.start_m and p in route:
+                    continue
+                cand = dist + edges[p].length_m
+                if p not in to_route or cand < to_route[p][0]:
+                    to_route[p] = (cand, to_route[e][1])
+                    heapq.heappush(queue, (cand, p))
+        for e, (dist, join_m) in to_route.items():
+            self.start_m.setdefault(e, join_m - dist)
+        # Downstream: edges reached from the route's edges that are not on it.
+        frontier = [(self.start_m[e] + edges[e].length_m, e) for e in route]
+        while frontier:
+            end_m, e = frontier.pop()
+            for out in edges[e].outgoing:
+                if out in edges and out not in self.start_m:
+                    self.start_m[out] = end_m
+                    frontier.append((end_m + edges[out].length_m, out))
+
+    def s(self, road_id: str, lane_pos_m: float) -> float | None:
+        start = self.start_m.get(road_id)
+        return None if start is None else start + lane_pos_m
+
+
+@dataclass(frozen=True)
+class _Route:
+    edges: tuple[str, ...]
+    starts_m: np.ndarray  # each edge's start along this route
+    length_m: float
+    s0_m: np.ndarray  # ego-route position of each edge's start (NaN: none)
+    lanes: np.ndarray  # lane count of each edge
+    on_ego_route: np.ndarray  # is each edge one of the ego route's
+    edge_key: np.ndarray  # a number per edge id, shared by every route through it
+
+
+class _Ghosts:
+    """Vehicles outside the window, as parallel arrays (there are hundreds of them)."""
+
+    def __init__(self) -> None:
+        self.route = np.zeros(0, int)  # index into TrafficWindow._route_list
+        self.pos_m = np.zeros(0)  # along its own route
+        self.speed_mps = np.zeros(0)
+        self.lane = np.zeros(0, int)
+        self.factor = np.zeros(0)
+        self.top_mps = np.zeros(0)  # its type's top speed
+        self.type_ids: list[str] = []
+
+    def __len__(self) -> int:
+        return len(self.type_ids)
+
+    def extend(self, rows: list[tuple[int, float, float, int, float, str]],
+               top_mps: dict[str, float]) -> None:
+        """Add ghosts; ``top_mps`` gives each type's top speed."""
+        if not rows:
+            return
+        route, pos, speed, lane, factor, types = zip(*rows, strict=True)
+        self.top_mps = np.concatenate([self.top_mps, [top_mps[x] for x in types]])
+        self.route = np.concatenate([self.route, route]).astype(int)
+        self.pos_m = np.concatenate([self.pos_m, pos])
+        self.speed_mps = np.concatenate([self.speed_mps, speed])
+        self.lane = np.concatenate([self.lane, lane]).astype(int)
+        self.factor = np.concatenate([self.factor, factor])
+        self.type_ids += types
+
+    def row(self, i: int) -> tuple[int, float, float, int, float, str]:
+        return (int(self.route[i]), float(self.pos_m[i]), float(self.speed_mps[i]),
+                int(self.lane[i]), float(self.factor[i]), self.type_ids[i])
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.route, self.pos_m = self.route[mask], self.pos_m[mask]
+        self.speed_mps, self.lane, self.factor = (self.speed_mps[mask], self.lane[mask],
+                                                  self.factor[mask])
+        self.top_mps = self.top_mps[mask]
+        self.type_ids = [t for t, k in zip(self.type_ids, mask, strict=True) if k]
+
+
+class TrafficWindow:
+    """Keeps SUMO's traffic to the window around the ego for one episode."""
+
+    def __init__(self, network: RoadNetwork, coords: RouteCoordinates, config: WindowConfig,
+                 keep_out_m: float) -> None:
+        self.network = network
+        self.coords = coords
+        self.behind_m, self.ahead_m = config.behind_m, config.ahead_m
+        self.keep_out_m = keep_out_m  # never put a vehicle back closer than this to the ego
+        self._route_index: dict[tuple[str, ...], int] = {}
+        self._route_list: list[_Route] = []
+        self._edge_keys: dict[str, int] = {}
+
+    def trim_recipe(self, centre_s: float) -> dict:
+        """What decides which vehicles :meth:`trim` takes out (for the state cache's key)."""
+        return {"behind_m": self.behind_m, "ahead_m": self.ahead_m, "centre_m": centre_s,
+                "margin_m": TRIM_MARGIN_M, "route": sorted(self.coords.route_edges)}
+
+    def trim(self, sim: Simulation, centre_s: float) -> list[list]:
+        """Take the vehicles the window would not keep around an ego at ``centre_s``
+        (along its route) out of a warmed-up simulation that has no ego yet; return
+        them as ghost rows: [edges of their route, position along it, speed, lane,
+        speed factor, type]. :meth:`start` takes them back as ghosts."""
+        vehicles = BackgroundVehicles(sim, ego_id="")
+        rear = centre_s - self.behind_m - TRIM_MARGIN_M
+        front = centre_s + self.ahead_m + TRIM_MARGIN_M
+        rows = []
+        for vid, state in vehicles.states(vehicles.ids()).items():
+            s = self.coords.s(state.road_id, state.lane_pos_m)
+            if s is None or rear <= s <= front:
+                continue  # kept (one off the ego's roads goes at the first upkeep)
+            details = vehicles.details(vid)
+            r = self._route(details.route)
+            pos = float(self._route_list[r].starts_m[details.route_index]) + state.lane_pos_m
+            rows.append([list(details.route), pos, state.speed_mps, state.lane_index,
+                         details.speed_factor, details.type_id])
+            vehicles.remove(vid)
+        return rows
+
+    def start(self, sim: Simulation, ego_id: str, ego: EgoState, time_s: float,
+              ghosts: WarmGhosts | None = None) -> None:
+        """A new episode: take everything outside the window out of SUMO; ``ghosts``
+        are the vehicles a trimmed warm state left out (:meth:`trim`)."""
+        self._vehicles = BackgroundVehicles(sim, ego_id)
+        self._ghosts = _Ghosts()
+        if ghosts is not None and ghosts.rows:
+            dt = time_s - ghosts.time_s
+            rows = [(self._route(tuple(edges)), pos + speed * dt, speed, lane, factor, type_id)
+                    for edges, pos, speed, lane, factor, type_id in ghosts.rows]
+            self._ghosts.extend(rows, {row[5]: self._vehicles.type_max_speed(row[5])
+                                       for row in rows})
+        self._pending: dict[str, tuple] = {}
+        self._held: set[str] = set()  # vehicles following a ghost
+        self._count = 0
+        self._last_s = time_s
+        self._next_s = time_s
+        self._ego_s = self.coords.s(ego.road_id, ego.lane_pos_m) or 0.0
+        self.inserted = self.refused = 0
+        self.maintain(ego, time_s)
+
+    def maintain(self, ego: EgoState, time_s: float) -> None:
+        """Every ``MAINTAIN_EVERY_S`` of simulated time: move vehicles out of and into SUMO."""
+        if time_s + 1e-9 < self._next_s:
+            return
+        dt = time_s - self._last_s
+        ego_s = self.coords.s(ego.road_id, ego.lane_pos_m)
+        self._ego_s = ego_s if ego_s is not None else self._ego_s + ego.speed_mps * dt
+        rear, front = self._ego_s - self.behind_m, self._ego_s + self.ahead_m
+        self._last_s, self._next_s = time_s, time_s + MAINTAIN_EVERY_S
+        vehicles, ghosts = self._vehicles, self._ghosts
+        on_road = vehicles.ids()
+        present = set(on_road)
+        ghosts.pos_m += ghosts.speed_mps * dt
+        leaving = []
+        waiting = vehicles.waiting() if self._pending else set()
+        # A vehicle put back last time is on the road, still waiting to enter, or
+        # (neither) has entered and left the network already.
+        for vid, (r, pos, speed, lane, factor, type_id) in self._pending.items():
+            if vid not in present and vid in waiting:
+                # SUMO found no room: a vehicle took its place (one that came up behind
+                # it in the gap, say). It goes on as a ghost a safe gap further ahead.
+                vehicles.remove(vid)
+                ahead_m = speed * dt + GHOST_GAP_M + GHOST_HEADWAY_S * speed
+                leaving.append((r, pos + ahead_m, speed, lane, factor, type_id))
+                self.refused += 1
+        self._pending.clear()
+        near_front = []
+        lane_speeds: dict[int, list[float]] = {}  # the ego road's lanes in the window
+        for vid, state in vehicles.states(on_road).items():
+            s = self.coords.s(state.road_id, state.lane_pos_m)
+            if s is None:
+                if not state.road_id.startswith(":"):  # a road the ego's traffic never meets
+                    vehicles.remove(vid)
+                continue  # inside a junction: placed at the next look
+            if rear <= s <= front:
+                if state.road_id in self.coords.route_edges:
+                    lane_speeds.setdefault(state.lane_index, []).append(state.speed_mps)
+                if s > front - FRONT_HOLD_M:
+                    near_front.append((vid, s, self._lane_key(state.road_id, state.lane_index),
+                                       state.speed_mps))
+                elif vid in self._held:
+                    vehicles.hold_speed(vid, None)
+                    self._held.discard(vid)
+                continue
+            details = vehicles.details(vid)
+            r = self._route(details.route)
+            pos = float(self._route_list[r].starts_m[details.route_index]) + state.lane_pos_m
+            leaving.append((r, pos, state.speed_mps, state.lane_index, details.speed_factor,
+                            details.type_id))
+            self._held.discard(vid)
+            vehicles.remove(vid)
+        ghosts.extend(leaving, {x[5]: vehicles.type_max_speed(x[5]) for x in leaving})
+        s, edge, key = self._locate_ghosts()
+        self._relax_ghosts(key, {k: float(np.mean(v)) for k, v in lane_speeds.items()}, dt)
+        self._queue_ghosts(s, key)
+        self._follow_ghosts(near_front, s, key)
+        with np.errstate(invalid="ignore"):
+            reachable = (s >= rear - GHOST_REACH_M) & (s <= front + GHOST_REACH_M)
+            inside = (s >= rear) & (s <= front)
+        # A ghost inside but within view of the ego is dropped: in the whole road it
+        # would be there already, so that is the lesser error (it hardly happens).
+        back = inside & (np.abs(s - self._ego_s) >= self.keep_out_m)
+        for i in np.flatnonzero(back):
+            self._put_back(ghosts.row(i), int(edge[i]))
+        ghosts.keep(reachable & ~inside)
+
+    def _lane_key(self, road_id: str, lane_index: int) -> int:
+        """One number per lane: the ego route's lanes by index, others per edge."""
+        group = 0 if road_id in self.coords.route_edges else self._edge_keys.setdefault(
+            road_id, len(self._edge_keys) + 1)
+        return group * LANE_KEY_GROUP + lane_index
+
+    def _locate_ghosts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each ghost's place along the ego's route (NaN once it has left the
+        network), the index of its edge on its own route, and its lane key."""
+        g = self._ghosts
+        s = np.full(len(g), np.nan)
+        edge = np.zeros(len(g), int)
+        group = np.zeros(len(g), int)
+        for r in np.unique(g.route):
+            route, mine = self._route_list[r], g.route == r
+            k = np.searchsorted(route.starts_m, g.pos_m[mine], side="right") - 1
+            ended = g.pos_m[mine] >= route.length_m
+            s[mine] = np.where(ended, np.nan, route.s0_m[k] + g.pos_m[mine] - route.starts_m[k])
+            edge[mine] = k
+            group[mine] = np.where(route.on_ego_route[k], 0, route.edge_key[k])
+        return s, edge, group * LANE_KEY_GROUP + g.lane
+
+    def _follow_ghosts(self, near_front: list, s: np.ndarray, key: np.ndarray) -> None:
+        """Vehicles near the window's front follow the ghost ahead in their lane.
+
+        In the whole road their leader would be there; without it they would
+        speed away and leave through the front. Held at the ghost's speed while
+        it is close ahead, handed back to SUMO once it is not.
+        """
+        if not near_front:
+            return
+        vehicles = self._vehicles
+        ok = ~np.isnan(s)
+        # Ghosts sorted by lane key, then position: each vehicle's leader is the
+        # first ghost after it in its own key's run.
+        idx = np.flatnonzero(ok)
+        order = idx[np.lexsort((s[idx], key[idx]))]
+        ks, ss = key[order], s[order]
+        for vid, vs, vkey, speed in near_front:
+            lo = np.searchsorted(ks, vkey, side="left")
+            hi = np.searchsorted(ks, vkey, side="right")
+            j = lo + np.searchsorted(ss[lo:hi], vs, side="right")
+            gap = ss[j] - vs if j < hi else math.inf
+            if gap < GHOST_GAP_M + FOLLOW_HEADWAY_S * speed:
+                # Its speed, less what closes a gap shorter than a safe one in 2 s.
+                short = max(0.0, GHOST_GAP_M + GHOST_HEADWAY_S * speed - gap)
+                target = max(0.0, float(self._ghosts.speed_mps[order[j]]) - short / 2.0)
+                vehicles.hold_speed(vid, target)
+                self._held.add(vid)
+            elif vid in self._held:
+                vehicles.hold_speed(vid, None)
+                self._held.discard(vid)
+
+    def _relax_ghosts(self, key: np.ndarray, flow: dict[int, float], dt: float) -> None:
+        """Ghosts on the ego road's lanes drift to the mean speed SUMO's vehicles
+        drive in their lane in the window (capped by their type's top speed);
+        ghosts elsewhere (an on-ramp, a lane no vehicle in the window is in) keep theirs."""
+        g = self._ghosts
+        by_lane = np.full(LANE_KEY_GROUP, np.nan)
+        by_lane[list(flow)] = list(flow.values())
+        on_road = key < LANE_KEY_GROUP
+        target = np.where(on_road, by_lane[np.where(on_road, key, 0)], np.nan)
+        target = np.minimum(target, g.top_mps)
+        ok = ~np.isnan(target)
+        rate = min(1.0, dt / GHOST_RELAX_S)
+        g.speed_mps[ok] += (target[ok] - g.speed_mps[ok]) * rate
+
+    def _queue_ghosts(self, s: np.ndarray, lane: np.ndarray) -> None:
+        """Ghosts in one lane do not drive through each other: a ghost that came
+        closer than a safe gap to the one ahead falls in behind it at its speed.
+
+        Along a lane sorted front to back, position'_i = min(position_i,
+        position'_{i-1} - gap_i); with G the running sum of the gaps that is a
+        running minimum of position + G, so it is done without a loop.
+        """
+        g = self._ghosts
+        ok = ~np.isnan(s)
+        if ok.sum() < 2:
+            return
+        idx = np.flatnonzero(ok)
+        order = idx[np.lexsort((-s[idx], lane[idx]))]
+        lanes, pos = lane[order], s[order]
+        gap = GHOST_GAP_M + GHOST_HEADWAY_S * g.speed_mps[order]
+        gap[np.r_[True, lanes[1:] != lanes[:-1]]] = 0.0  # the front ghost of each lane
+        fixed = np.empty_like(pos)
+        for first, last in _runs(lanes):
+            acc = np.cumsum(gap[first:last])
+            fixed[first:last] = np.minimum.accumulate(pos[first:last] + acc) - acc
+        behind = fixed < pos - 1e-9
+        if behind.any():
+            leader_speed = np.r_[np.inf, g.speed_mps[order][:-1]]
+            moved = order[behind]
+            g.pos_m[moved] -= (pos - fixed)[behind]
+            s[moved] = fixed[behind]
+            g.speed_mps[moved] = np.minimum(g.speed_mps[moved], leader_speed[behind])
+
+    def _put_back(self, ghost: tuple, k: int) -> None:
+        r, pos, speed, lane, factor, type_id = ghost
+        route = self._route_list[r]
+        vid = f"window.{self._count}"
+        self._count += 1
+        lane = min(lane, int(route.lanes[k]) - 1)
+        self._vehicles.insert(vid, route.edges[k:], type_id, lane,
+                              pos - float(route.starts_m[k]), speed, factor)
+        self._pending[vid] = ghost
+        self.inserted += 1
+
+    def _route(self, edges: tuple[str, ...]) -> int:
+        index = self._route_index.get(edges)
+        if index is None:
+            known = self.network.edges
+            lengths = np.array([known[e].length_m if e in known else 0.0 for e in edges])
+            starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+            s0 = np.array([self.coords.start_m.get(e, math.nan) for e in edges])
+            lanes = np.array([known[e].lane_count if e in known else 1 for e in edges])
+            on_route = np.array([e in self.coords.route_edges for e in edges])
+            keys = np.array([self._edge_keys.setdefault(e, len(self._edge_keys) + 1)
+                             for e in edges])
+            index = len(self._route_list)
+            self._route_list.append(_Route(edges, starts, float(lengths.sum()), s0, lanes,
+                                           on_route, keys))
+            self._route_index[edges] = index
+        return index
+
+
+def _runs(keys: np.ndarray) -> list[tuple[int, int]]:
+    """[first, last) index ranges of equal consecutive values."""
+    cuts = np.flatnonzero(keys[1:] != keys[:-1]) + 1
+    bounds = np.r_[0, cuts, len(keys)]
+    return list(zip(bounds[:-1], bounds[1:], strict=True))

@@ -1,0 +1,82 @@
+"""Train the bundled DQN checkpoints (the ``dqn`` and ``dqn_safe`` agents), reproducibly.
+
+``--model dqn`` (the default): fixed seed, highway3/dense, SUMO's guard on (safety
+``sumo``), sensor + ego inputs, compact network, 2 parallel envs, 150k steps;
+writes ``runs/bundled`` and copies the checkpoint to
+``lanesim/data/checkpoints/dqn_highway3_dense.pt``.
+
+``--model safe``: a curriculum from guarded to unguarded. It starts from the
+``dqn`` weights (``--base``, by default the bundled file; the script trains it
+first when the file is missing) and trains on with SUMO's guard off (safety
+``none``) behind the agent's own safety layer (:mod:`lanesim.agents.shield`), n-step
+returns (3), for 150k more steps; writes ``runs/bundled_safe`` and copies the
+checkpoint to ``lanesim/data/checkpoints/dqn_safe_highway3_dense.pt``.
+
+The wall time is printed at the end. Run:
+``.venv/bin/python scripts/train_bundled.py [--model dqn|safe]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import time
+from pathlib import Path
+
+from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT, SAFE_CHECKPOINT
+from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.train import train
+
+GUARDED = DQNConfig(
+    scenario="highway3/dense", obs="sensor", arch="compact", total_steps=150_000,
+    num_envs=2, seed=7, buffer_size=100_000, learning_starts=5_000,
+    train_frequency=4, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
+    target_update_steps=2_000, epsilon_start=1.0, epsilon_end=0.05,
+    epsilon_fraction=0.4, checkpoint_every=10_000, test_episodes=2, safety="sumo",
+    net_version=1, learner_lag=0)  # as trained: revision 1, updates between env steps
+SAFE = dataclasses.replace(
+    GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
+    epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
+MODELS = {"dqn": (GUARDED, Path("runs/bundled"), BUNDLED_CHECKPOINT),
+          "safe": (SAFE, Path("runs/bundled_safe"), SAFE_CHECKPOINT)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", choices=sorted(MODELS), default="dqn")
+    parser.add_argument("--out", type=Path, help="run folder (default: per model)")
+    parser.add_argument("--steps", type=int, help="steps (default: the model's)")
+    parser.add_argument("--base", type=Path, default=BUNDLED_CHECKPOINT,
+                        help="--model safe: the guarded weights it starts from")
+    parser.add_argument("--seed", type=int, help="training seed (default: the model's, 7); "
+                        "another seed trains a variant without replacing the bundled file")
+    parser.add_argument("--resume", action="store_true")
+    args = parser.parse_args()
+    cfg, out, bundled = MODELS[args.model]
+    cfg = dataclasses.replace(cfg, total_steps=args.steps or cfg.total_steps,
+                              seed=cfg.seed if args.seed is None else args.seed)
+    if cfg.seed != MODELS[args.model][0].seed:
+        bundled = None  # a training-seed variant (README): the bundled file stays
+    started = time.perf_counter()
+    init_from = None
+    if args.model == "safe" and not args.resume:
+        if not args.base.exists():  # the curriculum's first stage
+            print(f"{args.base} is missing: training the guarded model first")
+            base_ckpt = train(GUARDED, Path("runs/bundled"), quiet=True)
+            args.base.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(base_ckpt, args.base)
+        init_from = str(args.base)
+    ckpt = train(cfg, args.out or out, resume=args.resume, init_from=init_from, quiet=True)
+    minutes = (time.perf_counter() - started) / 60
+    if bundled is None:
+        print(f"checkpoint: {ckpt}, {minutes:.0f} min")
+        return
+    bundled.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(ckpt, bundled)
+    size_mb = bundled.stat().st_size / 1e6
+    print(f"bundled checkpoint: {bundled} ({size_mb:.1f} MB), {minutes:.0f} min")
+
+
+if __name__ == "__main__":
+    main()
