@@ -1,8 +1,8 @@
 """Train the bundled DQN checkpoints (the ``dqn`` and ``dqn_safe`` agents), reproducibly.
 
-``--model dqn`` (the default): fixed seed, highway3/dense, SUMO's guard on (safety
-``sumo``), sensor + ego inputs, compact network, 2 parallel envs, 150k steps;
-writes ``runs/bundled`` and copies the checkpoint to
+The recipes are :mod:`lanesim.agents.dqn.recipes`. ``--model dqn`` (the default): seed
+7, highway3/dense, SUMO's guard on (safety ``sumo``), sensor + ego inputs, compact
+network, 2 parallel envs, 150k steps; writes ``runs/bundled`` and copies the checkpoint to
 ``lanesim/data/checkpoints/dqn_highway3_dense.pt``.
 
 ``--model safe``: a curriculum from guarded to unguarded. It starts from the
@@ -25,19 +25,9 @@ import time
 from pathlib import Path
 
 from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT, SAFE_CHECKPOINT
-from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.recipes import GUARDED, SAFE
 from lanesim.agents.dqn.train import train
 
-GUARDED = DQNConfig(
-    scenario="highway3/dense", obs="sensor", arch="compact", total_steps=150_000,
-    num_envs=2, seed=7, buffer_size=100_000, learning_starts=5_000,
-    train_frequency=4, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
-    target_update_steps=2_000, epsilon_start=1.0, epsilon_end=0.05,
-    epsilon_fraction=0.4, checkpoint_every=10_000, test_episodes=2, safety="sumo",
-    net_version=1, learner_lag=0)  # as trained: revision 1, updates between env steps
-SAFE = dataclasses.replace(
-    GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
-    epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
 MODELS = {"dqn": (GUARDED, Path("runs/bundled"), BUNDLED_CHECKPOINT),
           "safe": (SAFE, Path("runs/bundled_safe"), SAFE_CHECKPOINT)}
 

@@ -81,9 +81,25 @@ def _commands():
     return mods
 
 
+def version_line() -> str:
+    """``lanesim 0.1.0 (SUMO 1.28.0, Python 3.11.7)``: what a bug report needs."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    import lanesim
+
+    try:
+        sumo = version("eclipse-sumo")
+    except PackageNotFoundError:  # pragma: no cover - the wheel is a dependency
+        sumo = "not installed"
+    return f"lanesim {lanesim.__version__} (SUMO {sumo}, Python {platform.python_version()})"
+
+
 def get_options(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = _Parser(prog="lanesim", description="SUMO traffic simulation for training and "
                      "judging lane-change and speed policies.")
+    parser.add_argument("--version", action="version", version=version_line(),
+                        help="print lanesim's, SUMO's and Python's versions and exit")
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

@@ -9,7 +9,7 @@ offset error, ms per frame) and ``DIR/overlays/frame_NNNNN.png`` (detected
 boundaries magenta, the true ones a thin green line on top). ``--augment`` renders honest
 frames: worn paint, noise, brightness, shadows, occluding vehicles.
 
-``lanesim detect IMAGE_OR_VIDEO --out FILE`` runs the seed pipeline on an
+``lanesim detect IMAGE_OR_VIDEO --out FILE`` runs the classic pipeline on an
 ordinary forward-camera picture or clip: a region-of-interest triangle
 (``--roi x1,y1,x2,y2,x3,y3`` in pixels, default from the frame size), the left
 and right lane lines averaged and extrapolated, blended over the image into

@@ -63,8 +63,8 @@ def add_parser(sub) -> None:
         else:
             hyper.add_argument(*flags, dest=f["name"], type=_FLAG_TYPES[f["type"]], default=None,
                                choices=f["choices"], help=help_text)
-    p.add_argument("--preset", choices=("default", "seed"), default="default",
-                   help="'seed': the seed study's hyperparameters (flags override them)")
+    p.add_argument("--preset", choices=("default", "original"), default="default",
+                   help="'original': the original design's hyperparameters (flags override them)")
     p.add_argument("--out", type=Path, default=None, help="output folder")
     p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--init-from", metavar="CKPT", help="start from this checkpoint's weights")
@@ -96,7 +96,7 @@ def _check_fit(cfg, init_from: str | None) -> None:
 
 def main(options: argparse.Namespace) -> int:
     try:
-        from lanesim.agents.dqn.config import DQNConfig, seed_preset
+        from lanesim.agents.dqn.config import DQNConfig, original_preset
         from lanesim.agents.dqn.train import train
     except ModuleNotFoundError as err:
         raise LanesimError("train", f"cannot import {err.name}", "install torch") from None
@@ -113,7 +113,7 @@ def main(options: argparse.Namespace) -> int:
         value = getattr(options, f["name"], None)
         if value is not None and f["name"] not in _OWN_FLAGS:
             fields[f["name"]] = value
-    cfg = seed_preset(**fields) if options.preset == "seed" else DQNConfig(**fields)
+    cfg = original_preset(**fields) if options.preset == "original" else DQNConfig(**fields)
     if cfg.learning_starts >= cfg.total_steps:
         print(f"note: --steps {cfg.total_steps} ends inside the observing phase: no gradient "
               f"update will happen: learning starts at {cfg.learning_starts} "

@@ -101,9 +101,10 @@ from lanesim.observe.sensor import RaySensor
 from lanesim.observe.stacks import DecisionView, build_parts
 from lanesim.sim.episode_start import TrafficStart
 from lanesim.sim.network import RoadNetwork
+from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import EgoState, Simulation, Snapshot, sumo_version
 from lanesim.sim.traffic import EGO_TYPE_ID, ego_route
-from lanesim.sim.window import RouteCoordinates, TrafficWindow
+from lanesim.sim.window import TrafficWindow
 
 EGO_ID = "ego"
 SUMO_SEED_RANGE = 2**31 - 1

@@ -21,7 +21,7 @@ candidate adds on top of the shipped settings with much narrower intervals;
 those tables inform, the verdict is always against the reference.
 ``--rescore --rows-from DIR`` pools the rows of runs on other seeds (written to
 DIR by the same command with another ``--first-seed``) with those in ``--out``.
-Run: ``.venv/bin/python lanesim/experiments/fidelity.py [--scenario highway3/dense] [--seeds 40]
+Run: ``.venv/bin/python studies/fidelity.py [--scenario highway3/dense] [--seeds 40]
 [--config 'step0.25={"episode":{"step_length_s":0.25}}'] [--workers 2]``.
 """
 

@@ -49,8 +49,8 @@ from gymnasium import spaces
 from lanesim.core.scenario import ObservationConfig
 from lanesim.observe.stacks import DecisionView
 from lanesim.sim.network import RoadNetwork
+from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import EgoState
-from lanesim.sim.window import RouteCoordinates
 
 #: highway-env's ``Vehicle.MAX_SPEED``: its velocity ranges are ±2× this.
 MAX_SPEED_MPS = 40.0

@@ -53,3 +53,14 @@ def test_run_agent_help_lists_every_agent_form(run_cli):
     for form in ("sumo", "keep_lane", "random", "dqn:CHECKPOINT", "python:MODULE:FACTORY"):
         assert form in flat
     assert "(default: sumo)" in flat and "(default: 1)" in flat
+
+
+def test_version_names_lanesim_sumo_and_python(run_cli):
+    import platform
+
+    import lanesim
+
+    result = run_cli("--version")
+    assert result.status == 0
+    assert result.out.strip() == (f"lanesim {lanesim.__version__} (SUMO 1.28.0, "
+                                  f"Python {platform.python_version()})")

@@ -135,6 +135,8 @@ def checkpoint_config(state: dict) -> DQNConfig:
         raise LanesimError(where, f"config has unknown keys {', '.join(unknown)}",
                            "it was written by a newer lanesim; update lanesim")
     config.setdefault("net_version", 1)
+    if config.get("arch") == "seed":  # the Nature network's name before 0.2
+        config["arch"] = "nature"
     config.setdefault("learner_lag", 0)  # before the pipelined learner: updates inline
     try:
         return DQNConfig(**config)

@@ -28,7 +28,7 @@ class DQNConfig:
     obs: str = option("both", choices=OBS_KINDS, doc="inputs: 'image', 'sensor' or 'both' "
                       "(plus the ego vector), or 'kinematics' (highway-env's table of the "
                       "nearest vehicles, through an MLP, plus the ego vector)")
-    arch: str = option("compact", choices=("seed", "compact"), doc="network: 'seed' "
+    arch: str = option("compact", choices=("nature", "compact"), doc="network: 'nature' "
                        "(Nature-DQN conv + LSTM 512) or 'compact' (CPU-friendly)")
     dueling: bool = option(False, doc="dueling value/advantage head")
     total_steps: int = option(200_000, min=1, doc="environment steps (decisions) to train "
@@ -46,8 +46,8 @@ class DQNConfig:
                          "bootstrapping (n-step returns); a crash ends the sum, a time limit "
                          "bootstraps from where it stopped")
     learning_rate: float = option(2.5e-4, min=0.0, doc="Adam learning rate")
-    adam_eps: float = option(1.5e-4, min=0.0, doc="Adam epsilon (the seed preset uses the seed "
-                             "study's 1e-2)")
+    adam_eps: float = option(1.5e-4, min=0.0, doc="Adam epsilon (the original preset uses the "
+                             "original design's 1e-2)")
     target_update_steps: int = option(2_000, min=1, doc="env steps between target-network "
                                       "copies")
     epsilon_start: float = option(1.0, min=0.0, max=1.0, doc="exploration rate at the start of "
@@ -87,9 +87,9 @@ class DQNConfig:
                               "or 'both' (the safety layer reads the ray sensor)")
 
 
-def seed_preset(**changes) -> DQNConfig:
-    """The seed study's values: replay 100k, 50k observing, target every 10k, ..."""
-    base = dict(arch="seed", buffer_size=100_000, learning_starts=50_000,
+def original_preset(**changes) -> DQNConfig:
+    """The original design's values: replay 100k, 50k observing, target every 10k, ..."""
+    base = dict(arch="nature", buffer_size=100_000, learning_starts=50_000,
                 target_update_steps=10_000, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
                 adam_eps=1e-2, epsilon_start=1.0, epsilon_end=0.1)
     base.update(changes)

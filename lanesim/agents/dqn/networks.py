@@ -38,7 +38,7 @@ class QNetwork(nn.Module):
         self.conv: nn.Module | None = None
         if "image" in signature:
             stack, h, w = signature["image"][0]
-            if arch == "seed":  # Nature DQN (Mnih et al. 2015)
+            if arch == "nature":  # Nature DQN (Mnih et al. 2015)
                 self.conv = nn.Sequential(
                     nn.Conv2d(stack, 32, 8, 4), nn.ReLU(), nn.Conv2d(32, 64, 4, 2), nn.ReLU(),
                     nn.Conv2d(64, 64, 3, 1), nn.ReLU(), nn.Flatten())
@@ -58,7 +58,7 @@ class QNetwork(nn.Module):
         self.sensor_mlp: nn.Module | None = None
         if "sensor" in signature:
             stack, rays = signature["sensor"][0]
-            if arch == "seed":  # an LSTM over the stacked sensor frames, as in the seed
+            if arch == "nature":  # an LSTM over the stacked sensor frames (the original design)
                 self.sensor_rnn = nn.LSTM(rays, 512, batch_first=True)
                 width += 512
             else:
@@ -75,7 +75,7 @@ class QNetwork(nn.Module):
             width += kinematics_width
         if "ego" in signature:
             width += signature["ego"][0][0]
-        hidden = 512 if arch == "seed" else 128 if lean else 256
+        hidden = 512 if arch == "nature" else 128 if lean else 256
         self.body = nn.Sequential(nn.Linear(width, hidden), nn.ReLU())
         if dueling:
             self.value = nn.Linear(hidden, 1)

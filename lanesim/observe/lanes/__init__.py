@@ -1,10 +1,10 @@
 """Lane detection on lanesim's bird's-eye frames and on ordinary camera images.
 
-- :mod:`~lanesim.observe.lanes.birdseye` — the seed pipeline (gray, blur, Canny, ROI,
+- :mod:`~lanesim.observe.lanes.birdseye` — the classic pipeline (gray, blur, Canny, ROI,
   Hough) plus grouping and polynomial fits on ego-centred heading-up frames:
   :class:`BirdsEyeDetector` → :class:`LaneDetection` (boundaries in pixels and
   ego-frame metres, lane count, ego lane index, offset, confidence);
-- :mod:`~lanesim.observe.lanes.frontend` — the seed's front end both detectors share
+- :mod:`~lanesim.observe.lanes.frontend` — the classic pipeline's front end both detectors share
   (blur, Canny, ROI, Hough; :class:`~lanesim.observe.lanes.frontend.FrontEndConfig`);
 - :mod:`~lanesim.observe.lanes.grouping` — the bird's-eye detector's sliding-window
   grouping of marking points into boundaries;
@@ -12,7 +12,7 @@
   the renderer's own transform (:class:`LaneTruth`);
 - :mod:`~lanesim.observe.lanes.score` — TuSimple-style scoring in metres
   (:func:`score_frame`, :func:`summarise`);
-- :mod:`~lanesim.observe.lanes.camera` — the seed pipeline on forward-camera images:
+- :mod:`~lanesim.observe.lanes.camera` — the classic pipeline on forward-camera images:
   ROI triangle, left/right lines averaged and extrapolated;
 - :mod:`~lanesim.observe.lanes.overlay` — drawing, blended with ``addWeighted(0.8, 1, 1)``;
 - :mod:`~lanesim.observe.lanes.monitor` — detection and scoring riding along an episode.

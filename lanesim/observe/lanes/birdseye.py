@@ -1,6 +1,6 @@
 """Lane boundaries found on a bird's-eye frame with the classic pipeline, then fitted as curves.
 
-The seed pipeline, in order, every number in :class:`BirdsEyeConfig`:
+The classic pipeline, in order, every number in :class:`BirdsEyeConfig`:
 
 1. **grayscale** (OpenCV's luma) and **Gaussian blur** 5×5;
 2. **Canny** (50, 150);
@@ -36,7 +36,7 @@ The seed pipeline, in order, every number in :class:`BirdsEyeConfig`:
    and a confidence.
 
 The overlay (:mod:`lanesim.observe.lanes.overlay`) blends the result with the frame
-with ``addWeighted(0.8, 1, 1)`` as the seed does. Pure numpy/OpenCV.
+with ``addWeighted(0.8, 1, 1)`` as the classic pipeline does. Pure numpy/OpenCV.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
-"""The seed pipeline on an ordinary forward-camera image: left and right lane lines.
+"""The classic pipeline on an ordinary forward-camera image: left and right lane lines.
 
 For a dashcam photo or video frame, where the road runs away from the camera
-towards a vanishing point, the seed's steps apply as they were written:
+towards a vanishing point, the classic pipeline's steps apply as they were written:
 
 1. grayscale, Gaussian blur 5×5, Canny (50, 150);
 2. a **region-of-interest triangle** — by default from the bottom corners of

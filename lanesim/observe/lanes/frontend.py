@@ -1,7 +1,7 @@
-"""The seed pipeline's front end, shared by the bird's-eye and the forward-camera detectors.
+"""The classic pipeline's front end, shared by the bird's-eye and the forward-camera detectors.
 
 Grayscale → Gaussian blur → Canny → region of interest → probabilistic Hough,
-as the seed study wrote it. :class:`FrontEndConfig` holds the parameters both
+as the original design wrote it. :class:`FrontEndConfig` holds the parameters both
 detectors take (each sets its own defaults), with their rules;
 :func:`blurred_gray`, :func:`roi_polygon_px`, :func:`roi_mask` and
 :func:`hough_segments` are the steps. What each detector does with the segments

@@ -1,4 +1,4 @@
-"""Drawing lane detections over frames, blended the seed's way: ``addWeighted(0.8, 1, 1)``.
+"""Drawing lane detections over frames, blended the classic way: ``addWeighted(0.8, 1, 1)``.
 
 The lines go onto a black layer that is added to the dimmed frame
 (``frame · 0.8 + layer · 1 + 1``), so they stay bright on any background.
@@ -27,7 +27,7 @@ class OverlayStyle:
     """Colours, widths and the blend of the overlay."""
 
     alpha: float = 0.8
-    """Weight of the frame (the seed's α)."""
+    """Weight of the frame (the classic pipeline's α)."""
     beta: float = 1.0
     """Weight of the line layer (β)."""
     gamma: float = 1.0
@@ -43,7 +43,7 @@ class OverlayStyle:
 
 
 def blend(frame: np.ndarray, layer: np.ndarray, style: OverlayStyle | None = None) -> np.ndarray:
-    """``cv2.addWeighted(frame, α, layer, β, γ)``: the seed's overlay."""
+    """``cv2.addWeighted(frame, α, layer, β, γ)``: the classic pipeline's overlay."""
     style = style or OverlayStyle()
     return cv2.addWeighted(frame, style.alpha, layer, style.beta, style.gamma)
 
@@ -106,7 +106,7 @@ def _caption(image: np.ndarray, text: str) -> None:
 
 def draw_segments(image: np.ndarray, lines: Sequence[tuple[float, float, float, float]],
                   rgb: RGB, width: int, style: OverlayStyle | None = None) -> np.ndarray:
-    """Lines ``(x1, y1, x2, y2)`` blended over an image the seed's way."""
+    """Lines ``(x1, y1, x2, y2)`` blended over an image the classic way."""
     layer = np.zeros_like(image)
     for x1, y1, x2, y2 in lines:
         cv2.line(layer, (round(x1), round(y1)), (round(x2), round(y2)), rgb, width, cv2.LINE_AA)

@@ -1,4 +1,4 @@
-"""The fidelity guard's statistics on hand-computed numbers (lanesim/experiments/fidelity.py)."""
+"""The fidelity guard's statistics on hand-computed numbers (lanesim.experiments.fidelity)."""
 
 from __future__ import annotations
 

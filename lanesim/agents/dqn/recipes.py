@@ -1,0 +1,26 @@
+"""The recipes of the bundled models: the exact configs ``scripts/train_bundled.py``
+trains ``dqn`` and ``dqn_safe`` with, and the base the training studies vary.
+
+:data:`GUARDED` is ``dqn``: highway3/dense with SUMO's guard on (safety ``sumo``),
+sensor + ego inputs, the compact network (revision 1), 2 parallel envs, 150k steps,
+training seed 7. :data:`SAFE` is ``dqn_safe``'s second stage: from ``dqn``'s weights,
+150k more steps with SUMO's guard off (safety ``none``) behind the agent's own safety
+layer, 3-step returns.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from lanesim.agents.dqn.config import DQNConfig
+
+GUARDED = DQNConfig(
+    scenario="highway3/dense", obs="sensor", arch="compact", total_steps=150_000,
+    num_envs=2, seed=7, buffer_size=100_000, learning_starts=5_000,
+    train_frequency=4, batch_size=32, gamma=0.99, learning_rate=2.5e-4,
+    target_update_steps=2_000, epsilon_start=1.0, epsilon_end=0.05,
+    epsilon_fraction=0.4, checkpoint_every=10_000, test_episodes=2, safety="sumo",
+    net_version=1, learner_lag=0)  # as trained: revision 1, updates between env steps
+SAFE = dataclasses.replace(
+    GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
+    epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
