@@ -1,15 +1,16 @@
 """The README's picture: one HUD frame of the bundled DQN driving ``highway3/dense``.
 
-Drives one episode of the bundled ``dqn`` agent with ``render_mode="rgb_array"``
-and saves the frame of a chosen decision (by default the first decision, past
-the first ``--after-s`` seconds, at which the ego is mid-way through a lane
-change, so the picture shows traffic, lane markings, the ego and the HUD at work).
+Drives the bundled ``dqn`` agent (it observes the ray sensor and the ego vector,
+not the image, so the picture's size and zoom change nothing it sees) with
+``render_mode="rgb_array"`` and saves the frame taken ``--frames-into-change``
+decisions after the first lane change that starts past ``--after-s`` seconds:
+traffic, lane markings, the ego (red) turning into the next lane, and the HUD.
 Regenerate it with:
 
     .venv/bin/python scripts/make_readme_figure.py --out docs/images/hud_frame.png
 
-The same seed gives the same frame (SUMO's ``--seed`` and the env's generator
-both come from it).
+The same options give the same frame (the seed is SUMO's ``--seed`` and the env's
+generator). If no lane change starts, the episode's last frame is saved.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from pathlib import Path
 
 import imageio.v3 as iio
 
-import lanesim  # noqa: F401  (registers the envs)
 from lanesim.agents.registry import agent_overrides, ego_driver_for, make_agent
 from lanesim.env import LanesimEnv
 from lanesim.env.episode import decisions
@@ -29,23 +29,26 @@ def get_options(args: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--scenario", default="highway3/dense", help="bundled name or .toml")
-    p.add_argument("--agent", default="dqn", help="who drives the ego")
-    p.add_argument("--seed", type=int, default=3, help="episode seed")
-    p.add_argument("--after-s", type=float, default=20.0,
-                   help="simulated seconds to let pass before looking for a lane change")
-    p.add_argument("--frames-into-change", type=int, default=2,
-                   help="decisions after the lane change starts (mid-way: 2 of its 4)")
+    p.add_argument("--agent", default="dqn", help="who drives the ego (an agent spec)")
+    p.add_argument("--seed", type=int, default=16, help="episode seed")
+    p.add_argument("--after-s", type=float, default=15.0,
+                   help="simulated seconds after the ego entered before a lane change counts")
+    p.add_argument("--frames-into-change", type=int, default=1,
+                   help="decisions after the lane change started")
+    p.add_argument("--size-px", type=int, default=480, help="frame side (render_size_px)")
+    p.add_argument("--metres-per-pixel", type=float, default=0.15,
+                   help="zoom: 480 px x 0.15 m = 72 m of road")
     p.add_argument("--out", type=Path, default=Path("docs/images/hud_frame.png"),
                    help="PNG to write")
     return p.parse_args(args)
 
 
 def main(options: argparse.Namespace) -> Path:
-    """Drive until a lane change is under way after ``after_s``; save that frame."""
+    overrides = agent_overrides(options.agent)
+    overrides.setdefault("observation", {}).update(
+        render_size_px=options.size_px, metres_per_pixel=options.metres_per_pixel)
     env = LanesimEnv(options.scenario, render_mode="rgb_array",
-                     ego_driver=ego_driver_for(options.agent),
-                     overrides=agent_overrides(options.agent))
-    frame = None
+                     ego_driver=ego_driver_for(options.agent), overrides=overrides)
     try:
         policy = make_agent(options.agent, env.observation_space)
         start_s, change_at = None, None
@@ -59,10 +62,9 @@ def main(options: argparse.Namespace) -> Path:
                 break
     finally:
         env.close()
-    # With no lane change in the episode, its last frame is saved: it still shows the HUD.
     options.out.parent.mkdir(parents=True, exist_ok=True)
     iio.imwrite(options.out, frame)
-    print(f"wrote {options.out} ({frame.shape[1]}x{frame.shape[0]} px)")
+    print(f"wrote {options.out} ({frame.shape[1]}x{frame.shape[0]} px, decision {i})")
     return options.out
 
 
