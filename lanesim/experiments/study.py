@@ -112,13 +112,13 @@ def _ratio_cells(row: dict[str, str]) -> tuple[float, str]:
 def arm_table(paired_csv: Path, runs: Sequence[StudyRun],
               contrasts: Sequence[tuple[Sequence[str], Sequence[str]]] = (),
               minutes: dict[StudyRun, float] | None = None,
-              references: Sequence[str] = ("keep_lane",)) -> str:
+              others: Sequence[str] = ("keep_lane",)) -> str:
     """The study's Markdown table from a batch's ``paired.csv``.
 
     One row per run found in the file (ratio to the baseline with its paired 95 %
     interval over the held-out seeds, collision episodes, training minutes when
     given), one ``mean`` row per arm with two or more training seeds (t interval over
-    them), a row per reference agent found (e.g. ``keep_lane``), then each contrast
+    them), a row per other agent found (e.g. ``keep_lane``), then each contrast
     ``(first arms, second arms)``: the differences of the ratios of ``first[i]`` and
     ``second[i]`` trained on the same seed, pooled over ``i``, with their t interval.
     A contrast with fewer than two pairs is left out.
@@ -146,7 +146,7 @@ def arm_table(paired_csv: Path, runs: Sequence[StudyRun],
             lines.append(f"| {arm} | mean of {len(seeds)} | {mean:.3f} | {low:.3f}–{high:.3f} "
                          f"(t over training seeds; range {min(values):.3f}–{max(values):.3f})"
                          " | |" + (" |" if with_minutes else ""))
-    for name in references:
+    for name in others:
         if name in rows:
             mean, interval = _ratio_cells(rows[name])
             lines.append(f"| {name} | | {mean:.3f} | {interval} | "

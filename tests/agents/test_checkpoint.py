@@ -104,6 +104,7 @@ def test_bundled_checkpoint_loads_safely_and_keeps_its_network():
         assert policy.act(obs, {"action_mask": np.ones(5, bool)}) == int(q.argmax())
 
 
+@pytest.mark.sumo
 def test_bundled_checkpoint_drives_in_a_real_env(tiny_scenario):
     policy = load_policy(None, None)
     cfg = DQNConfig(scenario=tiny_scenario, obs="sensor")

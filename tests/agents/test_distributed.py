@@ -65,6 +65,7 @@ def test_recorded_events_replay_into_the_same_memory_layout():
     assert np.array_equal(replayed.frames["sensor"], direct.frames["sensor"])
 
 
+@pytest.mark.sumo
 def test_short_ray_training_writes_a_checkpoint_that_eval_loads(tmp_path, tiny, capsys):
     out = tmp_path / "run"
     proc = subprocess.run(train_command(tiny, out, 400), capture_output=True, text=True,
@@ -79,6 +80,7 @@ def test_short_ray_training_writes_a_checkpoint_that_eval_loads(tmp_path, tiny, 
     assert code == 0
 
 
+@pytest.mark.sumo
 def test_a_killed_actor_is_restarted_and_the_run_finishes(tmp_path, tiny):
     out = tmp_path / "run"
     proc = subprocess.Popen(train_command(tiny, out, 2500), stdout=subprocess.PIPE,
@@ -104,6 +106,7 @@ def test_a_killed_actor_is_restarted_and_the_run_finishes(tmp_path, tiny):
     assert log["actor_restarts"].max() == 1
 
 
+@pytest.mark.sumo
 def test_a_stopped_ray_run_resumes_from_its_checkpoint(tmp_path, tiny):
     out = tmp_path / "run"
     first = subprocess.run(train_command(tiny, out, 300), capture_output=True, text=True,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from lanesim.agents.dqn.checkpoint import load_checkpoint
@@ -11,6 +12,8 @@ from lanesim.agents.dqn.networks import make_network
 from lanesim.agents.dqn.train import train
 from lanesim.env import LanesimEnv
 from tests.roads import short_highway3_scenario
+
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
 
 def test_dqn_trains_on_kinematics(tmp_path):

@@ -28,8 +28,9 @@ def config(scenario: str, obs: str, arch: str = "compact", steps: int = 200) -> 
                      target_update_steps=50, checkpoint_every=100, test_episodes=0, seed=3)
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize(("obs", "arch"), [("image", "compact"), ("sensor", "compact"),
-                                           ("both", "seed")])
+                                           ("both", "nature")])
 def test_each_input_kind_trains_and_writes_a_checkpoint(tmp_path, tiny_scenario, obs, arch):
     ckpt = train(config(tiny_scenario, obs, arch), tmp_path, quiet=True, log=lambda *_: None)
     state = load_checkpoint(ckpt)
@@ -41,6 +42,7 @@ def test_each_input_kind_trains_and_writes_a_checkpoint(tmp_path, tiny_scenario,
     assert (tmp_path / "learning_curve.png").exists()
 
 
+@pytest.mark.sumo
 def test_stop_and_resume_continues_from_the_checkpoint(tmp_path, tiny_scenario):
     cfg = config(tiny_scenario, "sensor", steps=100)
     train(cfg, tmp_path, quiet=True, log=lambda *_: None)
@@ -83,6 +85,7 @@ def test_stop_and_resume_continues_from_the_checkpoint(tmp_path, tiny_scenario):
     np.testing.assert_array_less(0, resumed["episode"])
 
 
+@pytest.mark.sumo
 def test_mismatched_checkpoint_is_refused_in_one_line(tmp_path, tiny_scenario, capsys):
     train(config(tiny_scenario, "sensor", steps=80), tmp_path / "run", quiet=True,
           log=lambda *_: None)
@@ -109,6 +112,7 @@ def test_not_a_checkpoint_is_refused(tmp_path, capsys):
     assert code == 2 and len(err) == 1 and "not a lanesim checkpoint" in err[0]
 
 
+@pytest.mark.sumo
 def test_eval_runs_a_trained_checkpoint(tmp_path, tiny_scenario, capsys):
     train(config(tiny_scenario, "sensor", steps=80), tmp_path / "run", quiet=True,
           log=lambda *_: None)
@@ -119,6 +123,7 @@ def test_eval_runs_a_trained_checkpoint(tmp_path, tiny_scenario, capsys):
     assert (tmp_path / "eval" / "episodes.csv").read_text().count("\n") == 2
 
 
+@pytest.mark.sumo
 def test_transfer_learning_with_frozen_convolutions(tmp_path, tiny_scenario):
     source = train(config(tiny_scenario, "image", steps=80), tmp_path / "source", quiet=True,
                    log=lambda *_: None)
@@ -134,6 +139,7 @@ def test_transfer_learning_with_frozen_convolutions(tmp_path, tiny_scenario):
     assert any(not torch.equal(before[k], after[k]) for k in head)  # the rest learned on
 
 
+@pytest.mark.sumo
 def test_resume_drops_log_rows_written_after_its_checkpoint(tmp_path, tiny_scenario):
     import shutil
 
@@ -168,6 +174,7 @@ def _worker_threads(scenario, queue):
         queue.put((cv2.getNumThreads(), torch.get_num_threads()))
 
 
+@pytest.mark.sumo
 def test_an_env_worker_process_keeps_opencv_and_torch_to_one_thread(tiny_scenario):
     import multiprocessing
 
@@ -182,6 +189,7 @@ def test_an_env_worker_process_keeps_opencv_and_torch_to_one_thread(tiny_scenari
     assert proc.exitcode == 0
 
 
+@pytest.mark.sumo
 def test_two_env_processes_train_while_the_learner_updates(tmp_path, tiny_scenario):
     cfg = dataclasses.replace(config(tiny_scenario, "sensor", steps=160), num_envs=2)
     ckpt = train(cfg, tmp_path, quiet=True, log=lambda *_: None)
@@ -194,6 +202,7 @@ def test_two_env_processes_train_while_the_learner_updates(tmp_path, tiny_scenar
     assert set(log["actor"]) == {0, 1}
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("lag", [0, 8], ids=["inline learner", "learner thread"])
 def test_the_same_config_and_seed_train_the_same_weights(tmp_path, tiny_scenario, lag):
     """Seeded before the networks are made: two runs of one config are identical, and
@@ -209,6 +218,7 @@ def test_the_same_config_and_seed_train_the_same_weights(tmp_path, tiny_scenario
     assert not all(torch.equal(a[k], c[k]) for k in a)
 
 
+@pytest.mark.sumo
 def test_the_learner_thread_runs_the_inline_schedule(tmp_path, tiny_scenario):
     """With every action random (ε = 1 throughout) nothing depends on the acting
     weights, so the thread must do exactly the inline trainer's work: the same
@@ -223,6 +233,7 @@ def test_the_learner_thread_runs_the_inline_schedule(tmp_path, tiny_scenario):
         assert all(torch.equal(inline[net][k], threaded[net][k]) for k in inline[net])
 
 
+@pytest.mark.sumo
 def test_a_failing_learner_thread_stops_training_with_its_error(tmp_path, tiny_scenario,
                                                                 monkeypatch):
     from lanesim.agents.dqn import learner as dqn
@@ -237,6 +248,7 @@ def test_a_failing_learner_thread_stops_training_with_its_error(tmp_path, tiny_s
     assert isinstance(err.value.__cause__, FloatingPointError)
 
 
+@pytest.mark.sumo
 def test_a_run_with_the_learner_thread_resumes_as_an_inline_one_does(tmp_path, tiny_scenario):
     """Stopped between two publications of the acting weights (10 updates) and resumed:
     the same refill, the same updates as inline."""

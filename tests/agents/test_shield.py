@@ -133,6 +133,7 @@ def test_bad_settings_are_refused(key, value):
         ShieldConfig(**{key: value})
 
 
+@pytest.mark.sumo
 def test_trained_behind_the_layer_the_checkpoint_drives_behind_it(tmp_path):
     """A real (tiny) run with the layer: the checkpoint records its settings, and the
     policy it loads as never picks an action the layer forbids, in real SUMO."""

@@ -19,6 +19,7 @@ def short_scenario(tmp_path_factory):
     return short_highway3_scenario(tmp_path_factory.mktemp("scen"), 900, 30, 12)
 
 
+@pytest.mark.sumo
 def test_run_writes_rows_and_a_watchable_video(tmp_path, short_scenario, capsys):
     out = tmp_path / "out"
     assert main(["--quiet", "run", short_scenario, "--agent", "sumo", "--episodes", "2",

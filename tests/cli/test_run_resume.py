@@ -4,10 +4,12 @@ about duplicate keys."""
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 
 from tests.roads import short_highway3_scenario
 
 
+@pytest.mark.sumo
 def test_run_again_skips_finished_episodes_and_report_warns_on_duplicates(run_cli, tmp_path):
     scenario = short_highway3_scenario(tmp_path, 800, 20, 8)
     out = tmp_path / "out"
@@ -31,6 +33,7 @@ def test_run_again_skips_finished_episodes_and_report_warns_on_duplicates(run_cl
     assert "1 row(s) repeating a (scenario, agent, seed, episode) key" in warned.err
 
 
+@pytest.mark.sumo
 def test_the_same_scenario_file_gets_the_same_label_in_run_and_batch(run_cli, tmp_path,
                                                                       monkeypatch):
     from lanesim.experiments.batch.spec import resolve

@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 
+import pytest
+
 from lanesim.agents.dqn.config import DQNConfig
 from lanesim.cli.train import dqn_config_fields
 from tests.roads import short_highway3_scenario
@@ -23,6 +25,7 @@ def test_every_dqnconfig_field_is_a_flag(run_cli):
     assert "kinematics" in text  # --obs choices come from lanesim.agents.dqn.config.OBS_KINDS
 
 
+@pytest.mark.sumo
 def test_a_run_that_never_leaves_the_observing_phase_says_so(run_cli, tmp_path):
     scenario = short_highway3_scenario(tmp_path, 800, 20, 10)
     out = tmp_path / "run"

@@ -14,6 +14,8 @@ from gymnasium.utils.env_checker import check_env
 import lanesim  # noqa: F401
 from lanesim.sim.sumo import SecondSimulationWarning
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
 

@@ -15,6 +15,8 @@ from lanesim.env import LanesimEnv
 from lanesim.env.actions import Action
 from lanesim.env.rewards import TERMS
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 SHORT = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
 
 

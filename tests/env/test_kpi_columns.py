@@ -25,6 +25,7 @@ class _Idle:
         return 1  # IDLE
 
 
+@pytest.mark.sumo
 def test_every_reward_term_and_kpi_of_an_episode_is_a_filled_csv_column(tmp_path):
     scenario = short_highway3_scenario(tmp_path, 900, 20, 4)
     with LanesimEnv(scenario, overrides={"observation": {"lane_detection": True}}) as env:

@@ -58,6 +58,7 @@ def test_being_overtaken_counts(straight_net, tmp_path):
     assert row["lane_changes"] == 0
 
 
+@pytest.mark.sumo
 def test_onramp_geometry_changes_the_lane_index_without_a_lane_change():
     # Main-road lane 0 becomes lane 1 of the 4-lane merge section and lane 0 again after.
     with LanesimEnv("onramp/default", ego_driver="sumo_keep_lane", overrides={
@@ -77,6 +78,7 @@ def test_onramp_geometry_changes_the_lane_index_without_a_lane_change():
     assert info["kpi"]["lane_changes"] == 0
 
 
+@pytest.mark.sumo
 def test_a_lane_change_by_the_agent_counts_one():
     with LanesimEnv("highway3/light", overrides={
         "traffic": {"density_veh_h_lane": 0.0, "warmup_s": 0.0}, "ego": {"start_lane": 0},
@@ -103,6 +105,7 @@ def drive_faster_until_done(safety: str, duration_s: float) -> tuple[bool, dict]
                 return terminated, info
 
 
+@pytest.mark.sumo
 def test_forced_crash_in_safety_none_ends_the_episode():
     terminated, info = drive_faster_until_done("none", 120.0)
     assert terminated and info["reason"] == "collision"
@@ -110,6 +113,7 @@ def test_forced_crash_in_safety_none_ends_the_episode():
     assert info["reward_terms"]["collision"] == pytest.approx(-10.0)
 
 
+@pytest.mark.sumo
 def test_same_manoeuvre_in_safety_sumo_does_not_crash():
     _, info = drive_faster_until_done("sumo", 60.0)
     assert info["reason"] == "timeout" and info["kpi"]["collisions"] == 0

@@ -59,6 +59,7 @@ def test_bad_headway_settings_are_refused(key, value):
         build(RewardConfig, {key: value}, "s.toml::reward")
 
 
+@pytest.mark.sumo
 def test_headway_term_follows_the_leader_gap_in_sumo():
     overrides = {"episode": {"duration_s": 20.0}, "traffic": {"warmup_s": 60.0},
                  "reward": {"headway_weight": -1.0, "headway_s": 3.0}}

@@ -45,7 +45,7 @@ def refused(result, *fragments: str) -> str:
     return line
 
 
-# -- item 6: nan and inf are bad values wherever a float is read -------------------------
+# -- nan and inf are bad values wherever a float is read -------------------------
 
 
 @pytest.mark.parametrize(("key", "changes"), [
@@ -76,7 +76,7 @@ def test_non_finite_command_line_float_is_refused(tmp_path, run_cli):
     assert not (tmp_path / "d").exists() and not (tmp_path / "n").exists()
 
 
-# -- item 8: an --out that cannot be a folder, in every command ----------------------------
+# -- an --out that cannot be a folder, in every command ----------------------------
 
 
 def _bad_outs(tmp_path: Path) -> dict[str, Path]:
@@ -105,9 +105,10 @@ def test_unusable_out_is_one_line_in_every_command(tmp_path, run_cli, command):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "spec.toml"]
 
 
-# -- item 9: a mistake found late leaves no output behind ----------------------------------
+# -- a mistake found late leaves no output behind ----------------------------------
 
 
+@pytest.mark.sumo
 def test_run_with_a_bad_start_lane_leaves_no_folder(tmp_path, run_cli):
     out = tmp_path / "out"
     refused(run_cli("--quiet", "run", scenario(tmp_path, start_lane="5"), "--out", out),
@@ -132,7 +133,7 @@ def test_net_new_refuses_absurd_sizes(tmp_path, run_cli):
     assert list(tmp_path.iterdir()) == []  # no scratch folder either
 
 
-# -- item 11: --seeds has the cap of { start, count } ---------------------------------------
+# -- --seeds has the cap of { start, count } ---------------------------------------
 
 
 @pytest.mark.parametrize(("seeds", "fragment"), [
@@ -153,7 +154,7 @@ def test_a_listed_seed_list_respects_the_cap(tmp_path, run_cli):
     refused(run_cli("batch", spec, "--out", tmp_path / "out"), "100001 seeds")
 
 
-# -- item 10: what used to take several lines takes one -------------------------------------
+# -- what used to take several lines takes one -------------------------------------
 
 
 def test_a_callable_that_is_not_a_policy_factory(tmp_path, run_cli):
@@ -197,7 +198,7 @@ def test_batch_into_a_closed_pipe_exits_quietly(tmp_path):
     assert done.returncode == 1  # lanesim's status through pipefail: not a crash (-13, 120)
 
 
-# -- item 5: --gui without a display --------------------------------------------------------
+# -- --gui without a display --------------------------------------------------------
 
 
 @pytest.mark.parametrize(("display", "fragment"), [

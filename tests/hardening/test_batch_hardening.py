@@ -54,7 +54,7 @@ def _manifest(out: Path) -> dict:
     return json.loads((out / "manifest.json").read_text())
 
 
-# -- item 3: an episode that never ends is killed with its worker ---------------------------
+# -- an episode that never ends is killed with its worker ---------------------------
 
 
 @pytest.mark.parametrize("backend", ["local", "ray"])
@@ -90,7 +90,7 @@ def test_the_default_limit_is_generous():
     assert default_timeout_s({"episode": {"duration_s": 1}, "traffic": {"warmup_s": 0}}) == 120
 
 
-# -- item 4: SIGTERM is Ctrl-C; a SIGKILLed run is marked by the next one --------------------
+# -- SIGTERM is Ctrl-C; a SIGKILLed run is marked by the next one --------------------
 
 
 def test_sigterm_ends_workers_and_marks_the_manifest(tmp_path, stuck_on_path):
@@ -141,7 +141,7 @@ def test_a_sigkilled_run_is_marked_interrupted_by_the_next(tmp_path, run_cli, st
     assert record["status"] == "interrupted" and record["runs"][0]["status"] == "interrupted"
 
 
-# -- item 12: the folder lock has no window -------------------------------------------------
+# -- the folder lock has no window -------------------------------------------------
 
 
 def test_eight_simultaneous_starts_into_a_new_folder_run_once(tmp_path, stuck_on_path,
@@ -173,7 +173,7 @@ def test_eight_simultaneous_starts_into_a_new_folder_run_once(tmp_path, stuck_on
     assert len(_manifest(out)["runs"]) == 1
 
 
-# -- item 13: `lanesim demo --out` never clears a folder the demo did not make --------------
+# -- `lanesim demo --out` never clears a folder the demo did not make --------------
 
 
 def _foreign_folder(folder: Path, purpose: str | None) -> Path:
@@ -187,6 +187,7 @@ def _foreign_folder(folder: Path, purpose: str | None) -> Path:
     return folder
 
 
+@pytest.mark.sumo
 def test_demo_refuses_a_users_batch_folder(tmp_path, run_cli):
     folder = _foreign_folder(tmp_path / "results", purpose=None)
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
@@ -211,9 +212,10 @@ def test_a_folder_an_older_demo_made_starts_over(tmp_path):
     assert sorted(p.name for p in folder.iterdir()) == [".lanesim-batch.lock", "notes.txt"]
 
 
-# -- item 14: a dqn:PATH whose file changed is another agent ---------------------------------
+# -- a dqn:PATH whose file changed is another agent ---------------------------------
 
 
+@pytest.mark.sumo
 def test_resume_with_a_changed_checkpoint_is_refused(tmp_path, run_cli):
     import torch
 

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from lanesim.agents.dqn.config import DQNConfig, seed_preset
+from lanesim.agents.dqn.config import DQNConfig, original_preset
 from lanesim.core import config
 from lanesim.core.errors import LanesimError
 from lanesim.observe.augment import Augmentation
@@ -63,7 +63,7 @@ BAD = [
     (DQNConfig, {"net_version": 3}, "train: net_version = 3 is not allowed"),
     (DQNConfig, {"total_steps": 10.5}, "train: total_steps = 10.5 is not a whole number"),
     (DQNConfig, {"checkpoint_every": 0}, "checkpoint_every = 0 is out of range"),
-    (seed_preset, {"n_step": 0}, "train: n_step = 0 is out of range (n_step must be >= 1 and "
+    (original_preset, {"n_step": 0}, "train: n_step = 0 is out of range (n_step must be >= 1 and "
      "<= 20)"),
 ]
 

@@ -5,7 +5,7 @@ A road starts as SUMO plain XML (``NAME.nod.xml``, ``NAME.edg.xml`` and optional
 edited by the user, and becomes a ``NAME.net.xml`` through netconvert. One
 module per step:
 
-- :mod:`~lanesim.sim.roads.geometry` — reference lines of straights and arcs
+- :mod:`~lanesim.sim.roads.geometry` — alignments: straights and arcs
   (:class:`Piece`, :class:`Alignment`);
 - :mod:`~lanesim.sim.roads.plain` — plain-XML sources (:class:`PlainRoad`,
   :class:`RoadEdge`, :class:`Connection`);

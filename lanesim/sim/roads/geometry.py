@@ -1,4 +1,4 @@
-"""A road's reference line: straights and circular arcs joined without kinks.
+"""A road's alignment (its centre line in plan): straights and arcs joined without kinks.
 
 :class:`Alignment` strings :class:`Piece` s together and answers where a point a
 distance along the line (shifted sideways by a lane offset) lies, and which
@@ -35,7 +35,7 @@ class Piece:
 
 
 class Alignment:
-    """A road's reference line: pieces joined with matching headings (no kinks)."""
+    """A road's alignment: pieces joined with matching headings (no kinks)."""
 
     def __init__(self, pieces: Sequence[Piece], start_xy: tuple[float, float] = (0.0, 0.0),
                  start_heading_deg: float = 0.0) -> None:

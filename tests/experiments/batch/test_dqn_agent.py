@@ -13,6 +13,8 @@ import pytest
 
 from tests.experiments.batch.batch_helpers import keys_of, read_rows, write_spec
 
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 pytest.importorskip("torch")
 
 

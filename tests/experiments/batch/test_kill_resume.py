@@ -9,8 +9,12 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.experiments.batch.batch_helpers import keys_of, read_rows, write_spec
 from tests.procs import alive, children
+
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
 
 SCENARIOS = ["highway3/dense", "onramp/default"]
 AGENTS = ["sumo", "random"]

@@ -57,7 +57,7 @@ def test_plots_are_pngs(small_batch):
         assert data.startswith(PNG) and len(data) > 10_000, name
 
 
-def test_manifest(small_batch):
+def test_manifest_records_the_spec_versions_and_workers(small_batch):
     record = json.loads((small_batch.out / "manifest.json").read_text())
     assert record["status"] == "complete"
     assert record["backend"] == "local" and record["runs"][-1]["workers"] == 2

@@ -22,11 +22,11 @@ T975 = {1: 12.7062047, 2: 4.30265273, 3: 3.18244631, 4: 2.77644511, 5: 2.5705818
 
 
 @pytest.mark.parametrize(("df", "expected"), sorted(T975.items()))
-def test_t_975(df, expected):
+def test_t_critical_matches_tables_at_97_5_percent(df, expected):
     assert t_critical(df) == pytest.approx(expected, abs=5e-8)
 
 
-def test_t_99_and_probability_inverse():
+def test_t_critical_at_99_percent_inverts_the_t_distribution():
     assert t_critical(9, 0.99) == pytest.approx(3.24983554, abs=5e-8)
     for df in (1, 2, 7, 8, 50):
         assert two_sided_probability(t_critical(df), df) == pytest.approx(0.95, abs=1e-12)

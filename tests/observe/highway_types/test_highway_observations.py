@@ -131,6 +131,7 @@ def test_time_to_collision_bins(road):
     assert (edge[:, 2] == 1).all() and not edge[:, :2].any()
 
 
+@pytest.mark.sumo
 def test_env_with_highway_env_observations_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 

@@ -1,4 +1,4 @@
-"""The seed pipeline on forward-camera pictures: a drawn perspective road with known lines."""
+"""The classic pipeline on forward-camera pictures: a drawn perspective road with known lines."""
 
 from __future__ import annotations
 

@@ -21,6 +21,7 @@ def short_scenario(tmp_path_factory):
     return short_highway3_scenario(tmp_path_factory.mktemp("scen"), 900, 20, 4)
 
 
+@pytest.mark.sumo
 def test_env_runs_detection_each_decision(short_scenario):
     with LanesimEnv(short_scenario, render_mode="rgb_array",
                     overrides={"observation": {"lane_detection": True}}) as env:
@@ -47,6 +48,7 @@ def test_env_runs_detection_each_decision(short_scenario):
         assert plain.observation_space["ego"].shape == (6,) and plain.lane_monitor is None
 
 
+@pytest.mark.sumo
 def test_detect_scenario_writes_scores_csv_and_overlays(tmp_path, short_scenario, capsys):
     out = tmp_path / "det"
     assert main(["--quiet", "detect", short_scenario, "--frames", "12", "--out", str(out),

@@ -17,6 +17,7 @@ from tests.scene import ego_on_lane, road_ego_at
 MPP = 0.3125
 
 
+@pytest.mark.sumo
 def test_lanes_package_imports_no_sumo():
     # The value types (lanesim.sim.sumo.types, numpy only) are allowed; nothing else of the backend.
     code = ("import sys, lanesim.observe.lanes.birdseye, lanesim.observe.lanes.truth, "

@@ -76,6 +76,7 @@ def test_hud_sits_beside_the_road_and_shows_its_lines():
     assert changed_box(frame, left)[3] < 200
 
 
+@pytest.mark.sumo
 def test_render_has_the_hud_and_road_up_by_default_and_options_turn_them_off():
     short = {"episode": {"duration_s": 10.0}, "traffic": {"warmup_s": 30.0}}
     plain = RenderOptions(view="heading_up", hud=False)

@@ -15,7 +15,7 @@ from lanesim.sim import roads
 from lanesim.sim.network import RoadNetwork
 
 BUNDLED = ["highway3", "highway4_curved", "lanedrop", "onramp"]
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def _lanes_along(network: RoadNetwork, route: tuple[str, ...]) -> list[int]:
@@ -36,6 +36,7 @@ def test_bundled_names_and_paths():
         roads.bundled_net_path("highway9")
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("name", BUNDLED)
 def test_bundled_network_passes_check(name):
     summary = roads.check(roads.bundled_net_path(name))
@@ -121,9 +122,10 @@ def test_lanedrop_goes_from_four_lanes_to_three():
         assert before[-1, 1] == pytest.approx(after[0, 1])
 
 
+@pytest.mark.sumo
 def test_bundled_networks_are_reproducible(tmp_path):
     """scripts/build_nets.py rebuilds the committed files byte for byte."""
-    spec = importlib.util.spec_from_file_location("build_nets", REPO / "tools" / "build_nets.py")
+    spec = importlib.util.spec_from_file_location("build_nets", REPO / "scripts" / "build_nets.py")
     build_nets = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(build_nets)
     assert build_nets.main(build_nets.get_options(["--out", str(tmp_path)])) == 0

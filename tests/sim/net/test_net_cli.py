@@ -12,6 +12,7 @@ import pytest
 from lanesim.sim import roads
 
 
+@pytest.mark.sumo
 def test_new_then_check_round_trip(tmp_path, run_cli):
     out = tmp_path / "roads" / "curvy"  # the parent folder is created too
     made = run_cli("net", "new", "highway", "--lanes", "3", "--length-m", "2500",
@@ -154,6 +155,7 @@ def test_build_folder_without_sources(tmp_path, run_cli):
     _assert_one_error(run_cli("net", "build", tmp_path), "no plain-XML edge file")
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize(("length_m", "lanes", "what"), [
     (100, 3, "longest drivable route is 100 m"),
     (1000, 1, "no drivable route has two or more lanes"),
@@ -166,6 +168,7 @@ def test_check_network_without_usable_route(tmp_path, run_cli, plain_road, lengt
     _assert_one_error(run_cli("net", "check", folder / "short.net.xml"), what)
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize(("args", "what"), [
     (["--lanes", "0"], "net new highway: lanes = 0 is out of range (lanes must be >= 1 and <= 8)"),
     (["--lanes", "9"], "lanes = 9 is out of range"),

@@ -5,6 +5,10 @@ from __future__ import annotations
 import os
 import stat
 
+import pytest
+
+pytestmark = pytest.mark.sumo  # every test here runs SUMO
+
 
 def test_net_new_folder_has_normal_permissions(run_cli, tmp_path):
     out = tmp_path / "road"

@@ -28,6 +28,7 @@ def test_net_show_draws_a_bundled_road(run_cli, tmp_path, net):
     assert not list(out.parent.glob(".*"))  # no temporary file left behind
 
 
+@pytest.mark.sumo
 def test_net_show_of_a_road_made_with_net_new(run_cli, tmp_path):
     road = tmp_path / "mine"
     assert run_cli("net", "new", "highway", "--lanes", "2", "--length-m", "1500",

@@ -39,6 +39,7 @@ def kpi_row(env: LanesimEnv, seed: int) -> dict:
             return row
 
 
+@pytest.mark.sumo
 def test_warm_state_reset_repeats_per_seed_and_differs_across_seeds():
     with LanesimEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         first, other, again = kpi_row(env, 3), kpi_row(env, 5), kpi_row(env, 3)
@@ -48,6 +49,7 @@ def test_warm_state_reset_repeats_per_seed_and_differs_across_seeds():
     assert first["seed"] == 3 and other["seed"] == 5
 
 
+@pytest.mark.sumo
 def test_a_state_built_by_one_env_is_loaded_by_the_next():
     with LanesimEnv("highway3/dense", ego_driver="sumo", overrides=overrides()) as env:
         row = kpi_row(env, 8)
@@ -57,6 +59,7 @@ def test_a_state_built_by_one_env_is_loaded_by_the_next():
     assert state.is_file()
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("damage", ["corrupt", "truncated", "stale record", "no record",
                                     "bad ghost rows"])
 def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
@@ -92,6 +95,7 @@ def test_a_damaged_or_stale_cached_state_is_rebuilt(damage):
             fresh.close()
 
 
+@pytest.mark.sumo
 def test_with_the_window_a_warm_state_holds_the_window_and_the_rest_are_ghosts():
     full = {"warmup_s": 150.0}  # the road filled, as shipped
     whole = overrides(traffic={**full, "window": {"behind_m": 0, "ahead_m": 0}})
@@ -160,6 +164,7 @@ def _first_sightings(env: LanesimEnv, seed: int, decisions: int) -> tuple[list, 
     return first_seen, every
 
 
+@pytest.mark.sumo
 def test_with_the_window_no_vehicle_appears_within_sensor_range():
     sc_overrides = overrides(traffic={"window": WINDOW, "warmup_s": 120.0},
                              episode={"duration_s": 60.0})
@@ -176,6 +181,7 @@ def test_with_the_window_no_vehicle_appears_within_sensor_range():
     assert alive < 80  # the whole road holds ~200 vehicles at this point
 
 
+@pytest.mark.sumo
 def test_with_the_window_on_ramp_traffic_still_arrives_from_the_ramp():
     sc_overrides = overrides(traffic={"window": WINDOW, "warmup_s": 120.0},
                              episode={"duration_s": 60.0}, ego={"start_lane": 0})
@@ -194,6 +200,7 @@ def test_with_the_window_on_ramp_traffic_still_arrives_from_the_ramp():
     assert from_ramp, "no vehicle came down the ramp past the ego"
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("scenario", ["highway4_curved/default", "onramp/default",
                                       "lanedrop/default", "highway3/light"])
 def test_the_window_drives_every_bundled_road(scenario):
