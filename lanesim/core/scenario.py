@@ -229,6 +229,28 @@ class RewardConfig:
                               min=0.1, max=10.0)
 
 
+#: Most egos one SUMO hosts: each has its own observation stacks and KPI tracker.
+MAX_EGOS = 64
+PLACEMENTS = ("together", "spread")
+
+
+@dataclass(frozen=True)
+class EgosConfig:
+    """How many egos share one SUMO, and where they start (lanesim.env.multi)."""
+
+    count: int = option(1, min=1, max=MAX_EGOS, doc="egos in one simulation, each with "
+                        "its own observation, reward terms, KPI row and safety mode")
+    placement: str = option("together", choices=PLACEMENTS, doc="'together': a group in "
+                            "the same traffic that can interact and collide; 'spread': "
+                            "far enough apart that no ego ever sees another (independent "
+                            "episodes, for throughput)")
+    gap_m: float = option(40.0, min=10.0, max=500.0, doc="'together': distance along the "
+                          "route between neighbouring egos of the group at the start")
+    spacing_m: float = option(0.0, min=0.0, max=20_000.0, doc="'spread': distance along the "
+                              "route between neighbouring egos (0: the least that keeps "
+                              "every ego out of the others' observation reach and windows)")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario; ``network_file`` is resolved to an absolute path."""
@@ -242,6 +264,7 @@ class Scenario:
     episode: EpisodeConfig
     observation: ObservationConfig
     reward: RewardConfig
+    egos: EgosConfig = EgosConfig()
 
     @property
     def step_length_s(self) -> float:
@@ -262,6 +285,18 @@ class Scenario:
         window = self.traffic.window
         return window if window.enabled and not self.episode.reference else None
 
+    @property
+    def spread_spacing_m(self) -> float:
+        """Route distance between neighbouring ``spread`` egos: ``egos.spacing_m``, or
+        the least that keeps each ego's surroundings (its observation reach, or its traffic
+        window) apart from every other's, plus a margin."""
+        if self.egos.spacing_m > 0:
+            return self.egos.spacing_m
+        window = self.window
+        side_m = (max(window.behind_m, window.ahead_m) if window is not None
+                  else self.observation.reach_m + WINDOW_MARGIN_M)
+        return 2.0 * side_m
+
     def replace(self, **sections) -> Scenario:
         """A copy with whole sections or section keys changed, re-validated."""
         table = merge_overrides(config.to_table(self), sections)
@@ -280,6 +315,7 @@ def merge_overrides(*tables: dict) -> dict:
 _SECTIONS = {
     "network": NetworkConfig, "traffic": TrafficConfig, "ego": EgoConfig,
     "episode": EpisodeConfig, "observation": ObservationConfig, "reward": RewardConfig,
+    "egos": EgosConfig,
 }
 
 

@@ -77,22 +77,18 @@ scale still come from ``[observation]``).
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-import lanesim
 from lanesim.core.errors import LanesimError
 from lanesim.core.scenario import Scenario, load_scenario
-from lanesim.env.actions import LANE_DIRECTION, Action, EgoDriver, action_mask, parse_action
-from lanesim.env.kpi import KpiTracker
-from lanesim.env.rewards import TERMS, DecisionOutcome, reward_terms
+from lanesim.env.actions import Action, EgoDriver
+from lanesim.env.ego import EgoEpisode
 from lanesim.observe.highway_types import RoadFrame, highway_parts
 from lanesim.observe.hud import HudState, draw_hud
 from lanesim.observe.lanes.monitor import LaneMonitor
@@ -102,24 +98,27 @@ from lanesim.observe.stacks import DecisionView, build_parts
 from lanesim.sim.episode_start import TrafficStart
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.route import RouteCoordinates
-from lanesim.sim.sumo import EgoState, Simulation, Snapshot, sumo_version
+from lanesim.sim.sumo import EgoState, Simulation, Snapshot
 from lanesim.sim.traffic import EGO_TYPE_ID, ego_route
 from lanesim.sim.window import TrafficWindow
 
 EGO_ID = "ego"
 SUMO_SEED_RANGE = 2**31 - 1
 EGO_DRIVERS = tuple(EgoDriver)
-#: Episode-end reasons that terminate the episode, and those that truncate it (bootstrap).
-_TERMINAL = frozenset({"collision", "arrived"})
-_TRUNCATING = frozenset({"teleport", "error", "timeout"})
-#: A lateral offset above this (m) means the ego is between lanes.
-_OFF_CENTRE_M = 0.05
 
 
 @lru_cache(maxsize=8)
-def _network(path: Path) -> RoadNetwork:
-    # Parsing a network takes a while; envs in one process share it.
+def network_for(path: Path) -> RoadNetwork:
+    """The parsed network of a ``.net.xml`` (parsing takes a while; envs of a process
+    share it)."""
     return RoadNetwork(path)
+
+
+def lane_widths(network: RoadNetwork) -> dict[str, float]:
+    """Every lane's width by lane id, internal (junction) lanes included."""
+    widths = {lane.id: lane.width_m for e in network.edges.values() for lane in e.lanes}
+    widths.update({lane.id: lane.width_m for lane in network.internal_lanes})
+    return widths
 
 
 class LanesimEnv(gym.Env):
@@ -145,7 +144,7 @@ class LanesimEnv(gym.Env):
         self.ego_driver = EgoDriver(ego_driver)
         self.metadata = {**self.metadata,
                          "render_fps": round(1.0 / sc.episode.decision_interval_s)}
-        self.network = _network(sc.network_file)
+        self.network = network_for(sc.network_file)
         self.route = ego_route(sc, self.network)
         obs = sc.observation
         self.renderer = BirdsEyeRenderer(self.network, dataclasses.replace(
@@ -161,26 +160,29 @@ class LanesimEnv(gym.Env):
         self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
                                 network=self.network)
         self.road_frame = RoadFrame(self.network, self.route)
-        self._parts = build_parts(obs, self._observation_image, self.sensor) + highway_parts(
-            obs, self.road_frame, sc.episode.decision_interval_s, sc.ego.speed_step_mps)
-        if not self._parts:
-            raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
-                               "set at least one of image, sensor, ego, kinematics, "
-                               "occupancy_grid, time_to_collision to true")
-        self.observation_space = spaces.Dict({p.key: p.space() for p in self._parts})
+        parts = self.make_parts()
+        self.observation_space = spaces.Dict({p.key: p.space() for p in parts})
         self.action_space = spaces.Discrete(len(Action))
-        self._lane_width_m = {lane.id: lane.width_m for e in self.network.edges.values()
-                              for lane in e.lanes}
-        self._lane_width_m.update({lane.id: lane.width_m for lane in self.network.internal_lanes})
+        self._episode = EgoEpisode(EGO_ID, sc, self.network, self.route, self.ego_driver,
+                                   parts, self.renderer, lane_widths(self.network),
+                                   self.lane_monitor)
         self._sim = Simulation(backend=backend, gui=gui)
         self._window = (TrafficWindow(self.network, RouteCoordinates(self.network, self.route),
                                       sc.window, keep_out_m=obs.reach_m + 20.0)
                         if sc.window is not None else None)
         self._traffic = TrafficStart(sc, self.network, self.route, self._window)
-        self._snap: Snapshot | None = None
-        self._ego: EgoState | None = None
-        self._frame: np.ndarray | None = None
-        self._done = True
+
+    def make_parts(self) -> list:
+        """A fresh set of the scenario's observation parts (each ego has its own stacks)."""
+        sc = self.scenario
+        parts = build_parts(sc.observation, self._observation_image, self.sensor) + \
+            highway_parts(sc.observation, self.road_frame, sc.episode.decision_interval_s,
+                          sc.ego.speed_step_mps)
+        if not parts:
+            raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
+                               "set at least one of image, sensor, ego, kinematics, "
+                               "occupancy_grid, time_to_collision to true")
+        return parts
 
     # -- episode -------------------------------------------------------------
 
@@ -190,7 +192,7 @@ class LanesimEnv(gym.Env):
         # SUMO's --seed is a 32-bit int: larger seeds are folded into its range.
         self.sumo_seed = int(seed) % SUMO_SEED_RANGE if seed is not None else int(
             self.np_random.integers(0, SUMO_SEED_RANGE))
-        self._wall_start = time.perf_counter()
+        wall_start = time.perf_counter()
         ghosts = self._traffic.begin(self._sim, self.sumo_seed)
         first_edge = self.network.edges[self.route[0]]
         if sc.ego.start_lane == "random":
@@ -207,124 +209,20 @@ class LanesimEnv(gym.Env):
         self._sim.set_control(self.ego_driver.control_mode(sc.ego.safety))
         if self._window is not None:
             self._window.start(self._sim, EGO_ID, snap.ego, snap.time_s, ghosts)
-        self._snap, self._ego = snap, snap.ego
-        self._frame = None
         if self.renderer.options.augment.per_frame:  # only then: default runs draw as before
             self.renderer.reseed(int(self.np_random.integers(0, 2**32)))
             if self._image_renderer is not None:
                 self._image_renderer.reseed(int(self.np_random.integers(0, 2**32)))
-        if self.lane_monitor is not None:
-            self.lane_monitor.reset()
-        self.target_speed_mps = min(snap.ego.speed_mps, sc.ego.max_speed_mps)
-        if self.ego_driver.agent_drives:
-            self._sim.set_target_speed(self.target_speed_mps)
-        self._lane_count = first_edge.lane_count
-        self.kpi = KpiTracker(self.network, self.route)
-        self.kpi.start(snap)
-        self._steps = 0
-        self._last_action, self._last_reward = "-", 0.0
-        self._return = 0.0
-        self._term_sums = dict.fromkeys(TERMS, 0.0)
-        self._done = False
-        view = self._view()
-        observation = {p.key: p.reset(view) for p in self._parts}
-        return observation, self._info(view, {})
+        return self._episode.begin(snap, self._sim, self.sumo_seed, first_edge.lane_count,
+                                   wall_start)
 
     def step(self, action):
-        if self._done:
-            raise LanesimError("env", "step() after the episode ended", "call reset() first")
-        parsed = parse_action(action)
-        if parsed is None:
-            raise LanesimError("env", f"action {action!r} is not in Discrete(5)",
-                               "use 0 LANE_LEFT, 1 IDLE, 2 LANE_RIGHT, 3 FASTER, 4 SLOWER")
-        sc, action = self.scenario, parsed
-        before = self._ego
-        flags = {"invalid_action": False, "refused": False, "lane_change_started": False}
-        direction = self._apply(action, flags) if self.ego_driver.agent_drives else 0
-        snap = self._sim.advance(sc.steps_per_decision)
+        episode = self._episode
+        direction, flags = episode.apply(action, self._sim)
+        snap = self._sim.advance(self.scenario.steps_per_decision)
         if self._window is not None and snap.ego is not None:
             self._window.maintain(snap.ego, snap.time_s)
-        self._snap = snap
-        self._frame = None
-        if snap.ego is not None:
-            self._ego = snap.ego
-            if not snap.ego.road_id.startswith(":"):
-                self._lane_count = self.network.edges[snap.ego.road_id].lane_count \
-                    if snap.ego.road_id in self.network.edges else self._lane_count
-        self.kpi.update(snap)
-        self._steps += 1
-        self._note_lane_change(before, direction, flags)
-        terms = self._reward_terms(snap, flags)
-        reward = float(sum(terms.values()))
-        self._return += reward
-        self._last_action, self._last_reward = action.name, reward
-        for k, v in terms.items():
-            self._term_sums[k] += v
-        reason = self._end_reason(snap)
-        terminated, truncated = reason in _TERMINAL, reason in _TRUNCATING
-        view = self._view()
-        observation = {p.key: p.observe(view) for p in self._parts}
-        info = self._info(view, flags)
-        info["reward_terms"] = terms
-        if reason is not None:
-            self._done = True
-            info["reason"] = reason
-            info["kpi"] = self._kpi_row(reason)
-        return observation, reward, terminated, truncated, info
-
-    # -- the parts of a step ------------------------------------------------
-
-    def _apply(self, action: Action, flags: dict) -> int:
-        """The agent's action: a lane-change request (its direction, 0 for none) or a
-        new target speed; an impossible lane change is an IDLE, flagged."""
-        sc = self.scenario
-        if action in LANE_DIRECTION:
-            if self._mask()[action]:
-                direction = LANE_DIRECTION[action]
-                self._sim.change_lane(direction, sc.episode.decision_interval_s)
-                return direction
-            flags["invalid_action"] = True
-        elif action in (Action.FASTER, Action.SLOWER):
-            step = sc.ego.speed_step_mps if action == Action.FASTER else -sc.ego.speed_step_mps
-            self.target_speed_mps = float(np.clip(self.target_speed_mps + step, 0.0,
-                                                  sc.ego.max_speed_mps))
-            self._sim.set_target_speed(self.target_speed_mps)
-        return 0
-
-    def _note_lane_change(self, before: EgoState, direction: int, flags: dict) -> None:
-        """Flag a lane change that started this decision, and a request SUMO refused."""
-        ego = self._ego
-        if direction:
-            started = _lane_change_started(before, ego, direction)
-            flags["lane_change_started"] = started
-            flags["refused"] = not started
-        elif not self.ego_driver.agent_drives:
-            flags["lane_change_started"] = (ego.lane_id != before.lane_id
-                                            and ego.road_id == before.road_id)
-
-    def _reward_terms(self, snap: Snapshot, flags: dict) -> dict[str, float]:
-        sc, ego = self.scenario, self._ego
-        return reward_terms(sc.reward, DecisionOutcome(
-            speed_mps=ego.speed_mps, max_speed_mps=sc.ego.max_speed_mps,
-            collided=bool(snap.collisions), lane_change_started=flags["lane_change_started"],
-            lane_centre_distance_m=abs(ego.lateral_offset_m),
-            request_refused=flags["refused"] or flags["invalid_action"],
-            leader_gap_m=ego.leader_gap_m))
-
-    def _end_reason(self, snap: Snapshot) -> str | None:
-        """Why the episode ends after this decision (None: it goes on). A crash or the
-        route's end terminates it; a teleport, a vanished ego or the time limit truncate it."""
-        if snap.collisions:
-            return "collision"
-        if snap.ego_arrived:
-            return "arrived"
-        if snap.ego_teleported:
-            return "teleport"
-        if snap.ego is None:
-            return "error"  # the ego vanished without SUMO saying why
-        if snap.time_s - self.kpi.start_time_s >= self.scenario.episode.duration_s - 1e-9:
-            return "timeout"
-        return None
+        return episode.finish(snap, direction, flags)
 
     # -- helpers -------------------------------------------------------------
 
@@ -334,116 +232,80 @@ class LanesimEnv(gym.Env):
 
         Leaves SUMO stopped or at a finished warm-up: call ``reset`` next.
         """
-        self._done = True
+        self._episode.done = True
         return self._traffic.pool().warm(self._sim, seeds)
 
     def _observation_image(self, view: DecisionView) -> np.ndarray:
         return gray(self._image_renderer.render(view.ego, view.snapshot.neighbours))
 
-    def _in_lane_change(self) -> bool:
-        return abs(self._ego.lateral_offset_m) > _OFF_CENTRE_M
+    @property
+    def _ego(self) -> EgoState | None:
+        return self._episode.ego
 
-    def _mask(self) -> np.ndarray:
-        if not self.ego_driver.agent_drives:
-            mask = np.zeros(len(Action), dtype=np.int8)
-            mask[Action.IDLE] = 1
-            return mask
-        return action_mask(self._ego.lane_index, self._lane_count, self._in_lane_change(),
-                           self.target_speed_mps, self.scenario.ego.max_speed_mps)
+    @property
+    def kpi(self):
+        """The current episode's KPI tracker (:class:`~lanesim.env.kpi.KpiTracker`)."""
+        return self._episode.kpi
 
-    def _view(self) -> DecisionView:
-        detection = (self.lane_monitor.observe(self.frame(), self._ego)
-                     if self.lane_monitor is not None else None)
-        return DecisionView(
-            snapshot=self._snap, ego=self._ego, target_speed_mps=self.target_speed_mps,
-            max_speed_mps=self.scenario.ego.max_speed_mps, lane_count=self._lane_count,
-            lane_width_m=self._lane_width_m.get(self._ego.lane_id, 3.2),
-            lane_change_in_progress=self._in_lane_change(), frame=self.frame,
-            detection=detection)
+    @property
+    def target_speed_mps(self) -> float:
+        return self._episode.target_speed_mps
 
     @property
     def ego_state(self) -> EgoState | None:
         """The ego's latest state (kept after it has left the road); None before reset."""
-        return self._ego
+        return self._episode.ego
 
     @property
     def snapshot(self) -> Snapshot | None:
         """What the last decision saw (ego and neighbours); None before reset."""
-        return self._snap
+        return self._episode.snap
 
     def frame(self) -> np.ndarray:
         """The current full-resolution RGB frame, whatever the render mode (cached)."""
-        if self._frame is None:
-            self._frame = self.renderer.render(self._ego, self._snap.neighbours)
-        return self._frame
-
-    def _info(self, view: DecisionView, flags: dict) -> dict[str, Any]:
-        info = {
-            "action_mask": self._mask(), "time_s": self._snap.time_s,
-            "speed_mps": self._ego.speed_mps, "target_speed_mps": self.target_speed_mps,
-            "lane_index": self._ego.lane_index, "sumo_seed": self.sumo_seed, **flags,
-        }
-        if self.lane_monitor is not None:
-            info["lane_detection"] = self.lane_monitor.info()
-        return info
-
-    def _kpi_row(self, reason: str) -> dict[str, Any]:
-        row: dict[str, Any] = {"scenario": self.scenario.name, "seed": self.sumo_seed}
-        row.update(self.kpi.row())
-        row.update({
-            "reason": reason, "steps": self._steps,
-            "sim_time_s": round(self.kpi.elapsed_s, 6), "return": self._return,
-            **{f"reward_{k}": v for k, v in self._term_sums.items()},
-            "safety": self.scenario.ego.safety if self.ego_driver.agent_drives else "sumo",
-            "wall_time_s": time.perf_counter() - self._wall_start,
-            "sumo_version": sumo_version(), "lanesim_version": lanesim.__version__,
-        })
-        if self.lane_monitor is not None:
-            row.update(self.lane_monitor.kpi())
-        return row
+        return self._episode.frame()
 
     def video_frame(self) -> np.ndarray:
         """The frame for people: in ``render_options.view`` (``road_up`` by default), with
         the lane-detection overlay when detection is on and the HUD unless turned off."""
-        options, ego = self.renderer.options, self._ego
-        view_deg = None if options.view == "heading_up" else self.road_frame.heading_deg(ego)
-        frame = (self.frame() if view_deg is None
-                 else self.renderer.render(ego, self._snap.neighbours, view_deg))
-        monitor = self.lane_monitor
-        if monitor is not None and monitor.detection is not None:
-            def remap(px):  # detection ran on the heading-up frame
-                return self.renderer.world_to_pixel(self.renderer.pixel_to_world(px, ego), ego,
-                                                    view_deg)
-            frame = monitor.overlay(frame, None if view_deg is None else remap,
-                                    caption=not options.hud)  # the HUD has its figures
-        if not options.hud:
-            return frame
-        lanes, width_m = max(self._lane_count, 1), self._lane_width_m.get(ego.lane_id, 3.2)
-        ppm, half = 1.0 / self.renderer.metres_per_pixel, self.renderer.size_px / 2
-        left_m = ego.lateral_offset_m - (lanes - 1 - ego.lane_index + 0.5) * width_m
-        right_m = ego.lateral_offset_m + (ego.lane_index + 0.5) * width_m
-        hud = HudState(
-            speed_mps=ego.speed_mps, target_speed_mps=self.target_speed_mps,
-            lane_index=ego.lane_index, lane_count=lanes, action=self._last_action,
-            step=self._steps, time_s=self._snap.time_s - self.kpi.start_time_s,
-            reward=self._last_reward, episode_return=self._return,
-            detection=monitor.summary_line() if monitor is not None else None)
-        return draw_hud(frame, hud, (half + left_m * ppm, half + right_m * ppm))
+        return video_frame(self._episode, self.renderer, self.road_frame)
 
     def render(self):
-        if self.render_mode != "rgb_array" or self._snap is None:
+        if self.render_mode != "rgb_array" or self._episode.snap is None:
             return None
         return self.video_frame()
 
     def close(self) -> None:
         self._sim.close()
         self._traffic.close()
-        self._done = True
+        self._episode.done = True
 
 
-def _lane_change_started(before: EgoState, after: EgoState, direction: int) -> bool:
-    """Did the ego move sideways towards ``direction`` (+1 left) during the decision?"""
-    if after.road_id == before.road_id and after.lane_index != before.lane_index:
-        return True
-    moved = after.lateral_offset_m - before.lateral_offset_m
-    return math.copysign(1.0, moved) == direction and abs(moved) > _OFF_CENTRE_M
+def video_frame(episode: EgoEpisode, renderer: BirdsEyeRenderer, road_frame: RoadFrame
+                ) -> np.ndarray:
+    """An ego's frame for people: ``renderer.options.view`` (``road_up`` by default),
+    the lane-detection overlay when detection is on, the HUD unless turned off."""
+    options, ego, snap = renderer.options, episode.ego, episode.snap
+    view_deg = None if options.view == "heading_up" else road_frame.heading_deg(ego)
+    frame = (episode.frame() if view_deg is None
+             else renderer.render(ego, snap.neighbours, view_deg))
+    monitor = episode.lane_monitor
+    if monitor is not None and monitor.detection is not None:
+        def remap(px):  # detection ran on the heading-up frame
+            return renderer.world_to_pixel(renderer.pixel_to_world(px, ego), ego, view_deg)
+        frame = monitor.overlay(frame, None if view_deg is None else remap,
+                                caption=not options.hud)  # the HUD has its figures
+    if not options.hud:
+        return frame
+    lanes = max(episode.lane_count, 1)
+    width_m = episode.lane_width_m.get(ego.lane_id, 3.2)
+    ppm, half = 1.0 / renderer.metres_per_pixel, renderer.size_px / 2
+    left_m = ego.lateral_offset_m - (lanes - 1 - ego.lane_index + 0.5) * width_m
+    right_m = ego.lateral_offset_m + (ego.lane_index + 0.5) * width_m
+    hud = HudState(
+        speed_mps=ego.speed_mps, target_speed_mps=episode.target_speed_mps,
+        lane_index=ego.lane_index, lane_count=lanes, action=episode.last_action,
+        step=episode.steps, time_s=snap.time_s - episode.kpi.start_time_s,
+        reward=episode.last_reward, episode_return=episode.episode_return,
+        detection=monitor.summary_line() if monitor is not None else None)
+    return draw_hud(frame, hud, (half + left_m * ppm, half + right_m * ppm))

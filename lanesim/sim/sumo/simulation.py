@@ -141,7 +141,8 @@ class Simulation:
         self.gui = gui
         self._api = None  # libsumo module or a traci connection
         self._traci_label: str | None = None
-        self._ego_id: str | None = None
+        self._ego_id: str | None = None  # the first ego: the one ego-less calls address
+        self._egos: list[str] = []
         self.config: SumoConfig | None = None
 
     # -- lifecycle -----------------------------------------------------------
@@ -152,7 +153,7 @@ class Simulation:
 
     def start(self, config: SumoConfig) -> None:
         """Start SUMO, or reload the running one with a new configuration."""
-        self._ego_id = None
+        self._ego_id, self._egos = None, []
         if self._api is not None:
             try:
                 self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
@@ -204,7 +205,7 @@ class Simulation:
     def close(self) -> None:
         """Close SUMO (freeing libsumo); calling it again, or before start, does nothing."""
         api, self._api = self._api, None
-        self._ego_id = None
+        self._ego_id, self._egos = None, []
         self.backend = self.requested_backend  # an "auto" restart chooses again
         if api is not None:
             _close_quietly(api)
@@ -253,20 +254,33 @@ class Simulation:
             target = api.simulation.getTime() + steps * step_s
             self._guard(lambda: api.simulationStep(target), "stepping SUMO")
             return self.snapshot([], False, False)
-        collisions: list[Collision] = []
-        teleported = arrived = False
+        return self.advance_egos(steps, (ego,))[ego]
+
+    def advance_egos(self, steps: int, egos: tuple[str, ...]) -> dict[str, Snapshot]:
+        """Run ``steps`` SUMO steps for every ego at once; each ego's :class:`Snapshot`.
+
+        A collision between two egos is in both egos' snapshots (each sees the other as
+        ``other_id``). The steps stop early only when every ego has arrived.
+        """
+        api = self.api
+        watched = set(egos)
+        collisions: dict[str, list[Collision]] = {e: [] for e in egos}
+        teleported: set[str] = set()
+        arrived: set[str] = set()
         for _ in range(steps):
             self._guard(api.simulationStep, "stepping SUMO")
             for c in api.simulation.getCollisions():
-                if c.collider == ego or c.victim == ego:
-                    other = c.victim if c.collider == ego else c.collider
-                    collisions.append(Collision(other, c.type, c.collider == ego))
-            if ego in api.simulation.getStartingTeleportIDList():
-                teleported = True
-            if ego in api.simulation.getArrivedIDList():
-                arrived = True
+                for ego in (c.collider, c.victim):
+                    if ego in watched:
+                        other = c.victim if ego == c.collider else c.collider
+                        collisions[ego].append(Collision(other, c.type, ego == c.collider))
+            teleported.update(watched.intersection(
+                api.simulation.getStartingTeleportIDList()))
+            arrived.update(watched.intersection(api.simulation.getArrivedIDList()))
+            if arrived == watched:
                 break
-        return self.snapshot(collisions, teleported, arrived)
+        return {e: self.snapshot(collisions[e], e in teleported, e in arrived, e)
+                for e in egos}
 
     def save_state(self, path: Path) -> None:
         """Save the whole simulation state (vehicles, flows, time) for ``load_state``."""
@@ -298,16 +312,67 @@ class Simulation:
         else:
             raise SumoError("ego", f"SUMO could not insert the ego within {max_wait_s:g} s",
                             "lower the traffic density or move the ego's depart position")
-        self._ego_id = ego_id
+        self._subscribe_ego(ego_id, context_range_m)
+        return self.snapshot([], False, False, ego_id)
+
+    def add_egos(self, egos: list[tuple[str, int, float]], route_edges: tuple[str, ...],
+                 type_id: str, context_range_m: float = 100.0,
+                 max_wait_s: float = 120.0) -> dict[str, Snapshot]:
+        """Insert several egos ``(id, lane index, depart position)`` on one route at once,
+        step until SUMO has placed them all, subscribe each; their snapshots."""
+        api = self.api
+        route_id = f"{egos[0][0]}_route"
+        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding the ego route")
+        for ego_id, lane_index, depart_pos_m in egos:
+            self._guard(
+                lambda ego_id=ego_id, lane_index=lane_index, pos=depart_pos_m: api.vehicle.add(
+                    ego_id, route_id, typeID=type_id, depart="now", departLane=str(lane_index),
+                    departPos=f"{pos:g}", departSpeed="max"),
+                "adding an ego")
+        waiting = {ego_id for ego_id, _, _ in egos}
+        step_s = self.config.step_length_s if self.config else 0.1
+        for _ in range(int(max_wait_s / step_s) + 1):
+            self._guard(api.simulationStep, "stepping SUMO")
+            waiting.difference_update(api.simulation.getDepartedIDList())
+            if not waiting:
+                break
+        else:
+            raise SumoError("egos", f"SUMO could not insert {len(waiting)} of {len(egos)} "
+                            f"egos within {max_wait_s:g} s",
+                            "lower the traffic density, the ego count or egos.gap_m")
+        for ego_id, _, _ in egos:
+            self._subscribe_ego(ego_id, context_range_m)
+        return {ego_id: self.snapshot([], False, False, ego_id) for ego_id, _, _ in egos}
+
+    def _subscribe_ego(self, ego_id: str, context_range_m: float) -> None:
+        api = self.api
+        if self._ego_id is None:
+            self._ego_id = ego_id
+        self._egos.append(ego_id)
         api.vehicle.subscribe(ego_id, _EGO_VARS)
         api.vehicle.subscribeLeader(ego_id, context_range_m)
         api.vehicle.subscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE, context_range_m,
                                      _NEIGHBOUR_VARS)
-        return self.snapshot([], False, False)
 
-    def set_control(self, mode: SafetyMode | Literal["sumo_driver", "sumo_keep_lane"]) -> None:
+    def move_ego(self, ego_id: str, lane_id: str, lane_pos_m: float, speed_mps: float) -> None:
+        """Put an ego somewhere else on its route at once (a respawn); its subscriptions
+        show the new place after the next step."""
+        api = self.api
+        self._guard(lambda: api.vehicle.moveTo(ego_id, lane_id, float(lane_pos_m)),
+                    "moving an ego")
+        api.vehicle.setSpeed(ego_id, float(speed_mps))
+
+    def lane_vehicles(self, lane_id: str) -> list[tuple[str, float]]:
+        """(id, position along the lane) of the vehicles on a lane now (getters: for the
+        rare look-up, such as finding room for a respawn)."""
+        api = self.api
+        return [(v, float(api.vehicle.getLanePosition(v)))
+                for v in api.lane.getLastStepVehicleIDs(lane_id)]
+
+    def set_control(self, mode: SafetyMode | Literal["sumo_driver", "sumo_keep_lane"],
+                    ego: str | None = None) -> None:
         """Who decides: the agent with or without SUMO's safety checks, or SUMO itself."""
-        api, ego = self.api, self._require_ego()
+        api, ego = self.api, self._require_ego(ego)
         if mode in _SUMO_DRIVER_LANE_CHANGE_MODE:
             api.vehicle.setSpeedMode(ego, _SPEED_MODE["sumo"])
             api.vehicle.setLaneChangeMode(ego, _SUMO_DRIVER_LANE_CHANGE_MODE[mode])
@@ -319,14 +384,18 @@ class Simulation:
         api.vehicle.setSpeedMode(ego, _SPEED_MODE[mode])
         api.vehicle.setLaneChangeMode(ego, _LANE_CHANGE_MODE[mode])
 
-    def set_target_speed(self, speed_mps: float) -> None:
-        self.api.vehicle.setSpeed(self._require_ego(), float(speed_mps))
+    def set_target_speed(self, speed_mps: float, ego: str | None = None) -> None:
+        self.api.vehicle.setSpeed(self._require_ego(ego), float(speed_mps))
 
-    def change_lane(self, direction: int, hold_s: float) -> None:
+    def change_lane(self, direction: int, hold_s: float, ego: str | None = None) -> None:
         """Ask for a lane change left (+1) or right (-1); the request lasts ``hold_s``."""
-        self.api.vehicle.changeLaneRelative(self._require_ego(), int(direction), float(hold_s))
+        self.api.vehicle.changeLaneRelative(self._require_ego(ego), int(direction),
+                                            float(hold_s))
 
-    def _require_ego(self) -> str:
+    def _require_ego(self, ego: str | None = None) -> str:
+        """``ego``, or the only (first) ego when None."""
+        if ego is not None:
+            return ego
         if self._ego_id is None:
             raise LanesimError("simulation", "no ego vehicle", "call add_ego() first")
         return self._ego_id
@@ -334,8 +403,9 @@ class Simulation:
     # -- reading -------------------------------------------------------------
 
     def snapshot(self, collisions: list[Collision], teleported: bool,
-                 arrived: bool) -> Snapshot:
-        api, ego_id = self.api, self._ego_id
+                 arrived: bool, ego: str | None = None) -> Snapshot:
+        """What ``ego`` (default: the first) sees after the last step."""
+        api, ego_id = self.api, (ego if ego is not None else self._ego_id)
         time_s = float(api.simulation.getTime())
         if ego_id is None or arrived:
             return Snapshot(time_s, None, Neighbours.empty(), collisions, teleported, arrived)
