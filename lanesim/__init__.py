@@ -1,7 +1,8 @@
 """lanesim: SUMO traffic simulation for training and judging lane-change and speed policies.
 
 Importing lanesim registers its Gymnasium environments (string entry points, so
-they can be made inside spawned subprocesses) and imports neither torch nor
+they can be made inside spawned subprocesses; ``gymnasium.make_vec`` makes K egos
+in one SUMO through the ``vector_entry_point``) and imports neither torch nor
 libsumo; SUMO starts when an environment is reset.
 """
 
@@ -27,6 +28,7 @@ def register_envs() -> None:
     for env_id, scenario in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="lanesim.env:LanesimEnv",
+                               vector_entry_point="lanesim.env.vector:LanesimVectorEnv",
                                kwargs={"scenario": scenario}, disable_env_checker=False)
 
 

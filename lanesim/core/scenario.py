@@ -299,7 +299,7 @@ class Scenario:
 
     def replace(self, **sections) -> Scenario:
         """A copy with whole sections or section keys changed, re-validated."""
-        table = merge_overrides(config.to_table(self), sections)
+        table = merge_overrides(table_only(config.to_table(self)), sections)
         return from_table(table_only(table), self.name, self.source, _base_dir(self.source))
 
 

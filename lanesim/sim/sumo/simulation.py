@@ -143,6 +143,8 @@ class Simulation:
         self._traci_label: str | None = None
         self._ego_id: str | None = None  # the first ego: the one ego-less calls address
         self._egos: list[str] = []
+        self._context_range_m: dict[str, float] = {}
+        self._departed: set[str] = set()
         self.config: SumoConfig | None = None
 
     # -- lifecycle -----------------------------------------------------------
@@ -267,8 +269,10 @@ class Simulation:
         collisions: dict[str, list[Collision]] = {e: [] for e in egos}
         teleported: set[str] = set()
         arrived: set[str] = set()
+        self._departed = set()
         for _ in range(steps):
             self._guard(api.simulationStep, "stepping SUMO")
+            self._departed.update(api.simulation.getDepartedIDList())
             for c in api.simulation.getCollisions():
                 for ego in (c.collider, c.victim):
                     if ego in watched:
@@ -315,21 +319,24 @@ class Simulation:
         self._subscribe_ego(ego_id, context_range_m)
         return self.snapshot([], False, False, ego_id)
 
-    def add_egos(self, egos: list[tuple[str, int, float]], route_edges: tuple[str, ...],
-                 type_id: str, context_range_m: float = 100.0,
+    def add_egos(self, egos: list[tuple[str, tuple[str, ...], int, float]], type_id: str,
+                 context_range_m: float = 100.0,
                  max_wait_s: float = 120.0) -> dict[str, Snapshot]:
-        """Insert several egos ``(id, lane index, depart position)`` on one route at once,
-        step until SUMO has placed them all, subscribe each; their snapshots."""
+        """Insert several egos ``(id, route edges, lane index, position on the route's
+        first edge)`` at once, step until SUMO has placed them all, subscribe each; their
+        snapshots."""
         api = self.api
-        route_id = f"{egos[0][0]}_route"
-        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding the ego route")
-        for ego_id, lane_index, depart_pos_m in egos:
+        for ego_id, route_edges, lane_index, depart_pos_m in egos:
+            route_id = f"{ego_id}_route{next(_labels)}"
+            self._guard(lambda r=route_id, e=route_edges: api.route.add(r, list(e)),
+                        "adding an ego route")
             self._guard(
-                lambda ego_id=ego_id, lane_index=lane_index, pos=depart_pos_m: api.vehicle.add(
-                    ego_id, route_id, typeID=type_id, depart="now", departLane=str(lane_index),
-                    departPos=f"{pos:g}", departSpeed="max"),
+                lambda ego_id=ego_id, r=route_id, lane=lane_index, pos=depart_pos_m:
+                api.vehicle.add(ego_id, r, typeID=type_id, depart="now",
+                                departLane=str(lane), departPos=f"{pos:g}",
+                                departSpeed="max"),
                 "adding an ego")
-        waiting = {ego_id for ego_id, _, _ in egos}
+        waiting = {ego_id for ego_id, *_ in egos}
         step_s = self.config.step_length_s if self.config else 0.1
         for _ in range(int(max_wait_s / step_s) + 1):
             self._guard(api.simulationStep, "stepping SUMO")
@@ -340,33 +347,70 @@ class Simulation:
             raise SumoError("egos", f"SUMO could not insert {len(waiting)} of {len(egos)} "
                             f"egos within {max_wait_s:g} s",
                             "lower the traffic density, the ego count or egos.gap_m")
-        for ego_id, _, _ in egos:
+        for ego_id, *_ in egos:
             self._subscribe_ego(ego_id, context_range_m)
-        return {ego_id: self.snapshot([], False, False, ego_id) for ego_id, _, _ in egos}
+        return {ego_id: self.snapshot([], False, False, ego_id) for ego_id, *_ in egos}
 
     def _subscribe_ego(self, ego_id: str, context_range_m: float) -> None:
         api = self.api
         if self._ego_id is None:
             self._ego_id = ego_id
-        self._egos.append(ego_id)
+        if ego_id not in self._egos:
+            self._egos.append(ego_id)
+        self._context_range_m[ego_id] = context_range_m
         api.vehicle.subscribe(ego_id, _EGO_VARS)
         api.vehicle.subscribeLeader(ego_id, context_range_m)
         api.vehicle.subscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE, context_range_m,
                                      _NEIGHBOUR_VARS)
 
-    def move_ego(self, ego_id: str, lane_id: str, lane_pos_m: float, speed_mps: float) -> None:
-        """Put an ego somewhere else on its route at once (a respawn); its subscriptions
-        show the new place after the next step."""
-        api = self.api
-        self._guard(lambda: api.vehicle.moveTo(ego_id, lane_id, float(lane_pos_m)),
-                    "moving an ego")
-        api.vehicle.setSpeed(ego_id, float(speed_mps))
+    def respawn_ego(self, ego_id: str, route_edges: tuple[str, ...], type_id: str,
+                    lane_index: int, depart_pos_m: float) -> None:
+        """Take an ego off the road and ask SUMO to insert it afresh at the start of
+        ``route_edges`` (lane, position; the highest safe speed) in the next step; it is
+        on the road once :meth:`ego_departed` says so, then :meth:`watch_ego` it.
 
-    def lane_vehicles(self, lane_id: str) -> list[tuple[str, float]]:
-        """(id, position along the lane) of the vehicles on a lane now (getters: for the
-        rare look-up, such as finding room for a respawn)."""
+        A fresh vehicle, not a moved one: SUMO 1.28's ``moveTo`` keeps a vehicle in its
+        old place in its lane's order when moved along the same lane, carries on a lane
+        change in progress, and crashes libsumo when a vehicle is moved to another edge
+        mid-change."""
         api = self.api
-        return [(v, float(api.vehicle.getLanePosition(v)))
+        self.remove_ego(ego_id)
+        route_id = f"{ego_id}_route{next(_labels)}"
+        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding an ego route")
+        self._guard(
+            lambda: api.vehicle.add(ego_id, route_id, typeID=type_id, depart="now",
+                                    departLane=str(lane_index), departPos=f"{depart_pos_m:g}",
+                                    departSpeed="max"),
+            "respawning an ego")
+
+    def ego_departed(self, ego_id: str) -> bool:
+        """Whether SUMO inserted ``ego_id`` in the last step."""
+        return ego_id in self._departed
+
+    def watch_ego(self, ego_id: str, context_range_m: float) -> Snapshot:
+        """Subscribe an ego SUMO has just inserted; what it sees now."""
+        self._subscribe_ego(ego_id, context_range_m)
+        return self.snapshot([], False, False, ego_id)
+
+    def remove_ego(self, ego_id: str) -> None:
+        """Take an ego off the road (its subscriptions with it)."""
+        api = self.api
+        if ego_id in api.simulation.getPendingVehicles():  # not inserted yet
+            self._guard(lambda: api.vehicle.remove(ego_id), "removing an ego")
+        elif ego_id in api.vehicle.getIDList():
+            # Subscriptions first: SUMO would answer them for a vehicle it no longer knows.
+            api.vehicle.unsubscribe(ego_id)
+            api.vehicle.unsubscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE,
+                                           self._context_range_m.get(ego_id, 100.0))
+            self._guard(lambda: api.vehicle.remove(ego_id), "removing an ego")
+        if ego_id in self._egos:
+            self._egos.remove(ego_id)
+
+    def lane_vehicles(self, lane_id: str) -> list[tuple[str, float, float]]:
+        """(id, front position along the lane, speed) of the vehicles on a lane (getters:
+        for the rare look-up, such as finding room for a respawn)."""
+        api = self.api
+        return [(v, float(api.vehicle.getLanePosition(v)), float(api.vehicle.getSpeed(v)))
                 for v in api.lane.getLastStepVehicleIDs(lane_id)]
 
     def set_control(self, mode: SafetyMode | Literal["sumo_driver", "sumo_keep_lane"],

@@ -1,0 +1,467 @@
+"""Many egos in one SUMO: one simulation step serves every ego.
+
+:class:`ManyEgos` hosts ``[egos] count`` egos ``ego_0 … ego_{N-1}`` in one SUMO.
+Each has the single-ego env's observation and action spaces, its own reward
+terms, KPI tracker and safety mode (an :class:`~lanesim.env.ego.EgoEpisode`);
+SUMO steps once per decision for all of them.
+
+- ``placement = "together"``: the egos start as a group on the route, ``egos.gap_m``
+  apart along it, on lanes taken in turn from the start lane. They share the same
+  traffic, interact, and can collide with each other (a collision between two egos is
+  counted for both).
+- ``placement = "spread"``: the egos start ``Scenario.spread_spacing_m`` apart, so no
+  ego ever sees another: statistically independent episodes, for throughput.
+
+An ego whose episode ended can **respawn** (:meth:`ManyEgos.respawn`): SUMO inserts
+it afresh in the next step at a free place on the route away from every other ego —
+further than its observation reach plus a margin from each, with room ahead and
+behind on its lane for the speed it enters at — and its next episode starts there, in
+the same warmed-up traffic; SUMO restarts only on :meth:`ManyEgos.reset`. The
+PettingZoo env takes egos whose episode ended off the road (:meth:`ManyEgos.park`);
+the vector env respawns them.
+
+The whole road is simulated (``[traffic] window`` applies to the single-ego env), so
+a spread run's road holds ``count × spacing`` of traffic: SUMO's cost per ego is that
+of ``spacing`` of road.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+from lanesim.core.errors import LanesimError
+from lanesim.core.scenario import WINDOW_MARGIN_M, Scenario, load_scenario
+from lanesim.env.actions import Action, EgoDriver
+from lanesim.env.ego import EgoEpisode
+from lanesim.env.lanesim_env import (
+    EGO_DRIVERS,
+    SUMO_SEED_RANGE,
+    lane_widths,
+    network_for,
+    video_frame,
+)
+from lanesim.observe.highway_types import RoadFrame, highway_parts
+from lanesim.observe.lanes.monitor import LaneMonitor
+from lanesim.observe.render import BirdsEyeRenderer, RenderOptions, gray, observation_renderer
+from lanesim.observe.sensor import RaySensor
+from lanesim.observe.stacks import DecisionView, build_parts
+from lanesim.sim.episode_start import TrafficStart
+from lanesim.sim.route import RouteCoordinates
+from lanesim.sim.sumo import Simulation, Snapshot
+from lanesim.sim.traffic import EGO_TYPE_ID, ego_route
+
+#: Respawns keep this far from the route's end, beyond an episode's drive.
+ARRIVAL_MARGIN_M = 30.0
+#: Longest vehicle assumed between two fronts (a truck), the ego's own length, the
+#: standstill gap kept to each, and the time gaps a placed ego keeps to its leader and
+#: leaves its follower; a follower faster than the ego also needs time to brake.
+LONGEST_M, EGO_LENGTH_M, STANDSTILL_M = 12.0, 5.0, 5.0
+HEADWAY_S, CLOSING_S = 0.5, 2.0
+#: Respawns keep this far past the ego's entry (where SUMO inserts new traffic).
+ENTRY_CLEAR_M = 200.0
+#: No ego is placed closer than this to either end of an edge.
+PLACE_MARGIN_M = 10.0
+#: Candidate places tried for a respawn, spread along the route.
+RESPAWN_CANDIDATES = 64
+#: A respawned ego starts at this share of its lane's speed limit (at most its top speed).
+RESPAWN_SPEED_SHARE = 0.8
+
+
+def ego_ids(count: int) -> list[str]:
+    """The egos' names, ``ego_0 … ego_{count-1}`` (also their SUMO vehicle ids)."""
+    return [f"ego_{i}" for i in range(count)]
+
+
+@dataclass
+class Place:
+    """Where an ego is put: a lane of a route edge, a position along it, a speed."""
+
+    edge_id: str
+    lane_index: int
+    pos_m: float
+    speed_mps: float
+
+    @property
+    def lane_id(self) -> str:
+        return f"{self.edge_id}_{self.lane_index}"
+
+
+class ManyEgos:
+    """``count`` egos in one SUMO; see the module doc.
+
+    ``scenario``/``overrides``/``backend``/``ego_driver``/``render_options`` as for
+    :class:`~lanesim.env.lanesim_env.LanesimEnv`; ``count`` and ``placement``
+    override ``[egos]``.
+    """
+
+    def __init__(self, scenario: str | Scenario = "highway3/dense", *,
+                 count: int | None = None, placement: str | None = None,
+                 overrides: dict | None = None, backend: str = "auto",
+                 ego_driver: str = "agent", render_options: RenderOptions | None = None) -> None:
+        egos = {k: v for k, v in (("count", count), ("placement", placement)) if v is not None}
+        overrides = {**(overrides or {})}
+        if egos:
+            overrides["egos"] = {**overrides.get("egos", {}), **egos}
+        if isinstance(scenario, Scenario):
+            self.scenario = scenario.replace(**overrides) if overrides else scenario
+        else:
+            self.scenario = load_scenario(scenario, overrides)
+        if ego_driver not in EGO_DRIVERS:
+            raise LanesimError("ego_driver", f"unknown ego driver {ego_driver!r}",
+                               f"use one of {', '.join(EGO_DRIVERS)}")
+        sc = self.scenario
+        self.ego_driver = EgoDriver(ego_driver)
+        self.network = network_for(sc.network_file)
+        self.route = ego_route(sc, self.network)
+        self.coords = RouteCoordinates(self.network, self.route)
+        self.route_length_m = sum(self.network.edges[e].length_m for e in self.route)
+        obs = sc.observation
+        self.renderer = BirdsEyeRenderer(self.network, dataclasses.replace(
+            render_options or RenderOptions(), size_px=obs.render_size_px,
+            metres_per_pixel=obs.metres_per_pixel))
+        self._image_renderer = (observation_renderer(
+            self.network, self.renderer.options, obs.image_size_px, obs.image_across_m,
+            obs.image_along_m, obs.image_ahead_fraction) if obs.image else None)
+        self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
+                                network=self.network)
+        self.road_frame = RoadFrame(self.network, self.route)
+        self.ids = ego_ids(sc.egos.count)
+        widths = lane_widths(self.network)
+        self.episodes = {
+            ego: EgoEpisode(ego, sc, self.network, self.route, self.ego_driver,
+                            self._parts(), self.renderer, widths,
+                            LaneMonitor(self.network, self.renderer) if obs.lane_detection
+                            else None)
+            for ego in self.ids}
+        first = self.episodes[self.ids[0]]
+        self.observation_space = spaces.Dict({p.key: p.space() for p in first.parts})
+        self.action_space = spaces.Discrete(len(Action))
+        self._check_fits()
+        # The whole road: the traffic window follows one ego.
+        self.sim_scenario = sc.replace(traffic={"window": {"behind_m": 0.0, "ahead_m": 0.0}})
+        self._sim = Simulation(backend=backend)
+        self._traffic = TrafficStart(self.sim_scenario, self.network, self.route, None)
+        self._parked: set[str] = set()
+        self._pending: set[str] = set()
+        #: Places given this step (SUMO's lane lists show them only after the next step).
+        self._claims: dict[str, Place] = {}
+        self.rng = np.random.default_rng()
+
+    # -- set-up -----------------------------------------------------------------
+
+    def _parts(self) -> list:
+        sc = self.scenario
+        parts = build_parts(sc.observation, self._observation_image, self.sensor) + \
+            highway_parts(sc.observation, self.road_frame, sc.episode.decision_interval_s,
+                          sc.ego.speed_step_mps)
+        if not parts:
+            raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
+                               "set at least one of image, sensor, ego, kinematics, "
+                               "occupancy_grid, time_to_collision to true")
+        return parts
+
+    def _observation_image(self, view: DecisionView) -> np.ndarray:
+        return gray(self._image_renderer.render(view.ego, view.snapshot.neighbours))
+
+    @property
+    def keep_apart_m(self) -> float:
+        """How far along the route a respawned ego stays from every other ego."""
+        return self.scenario.observation.reach_m + WINDOW_MARGIN_M
+
+    def _first_s(self) -> float:
+        first = self.network.edges[self.route[0]]
+        return min(self.scenario.ego.depart_pos_m, first.length_m - 1.0)
+
+    def _check_fits(self) -> None:
+        """Refuse spread egos the route cannot hold, naming the length they need."""
+        sc = self.scenario
+        if sc.egos.placement != "spread" or sc.egos.count == 1:
+            return
+        needed = self._first_s() + sc.egos.count * sc.spread_spacing_m
+        if needed > self.route_length_m:
+            raise LanesimError(
+                str(sc.source or sc.name),
+                f"{sc.egos.count} spread egos {sc.spread_spacing_m:g} m apart need a route "
+                f"of {needed:,.0f} m, the route is {self.route_length_m:,.0f} m",
+                f"use fewer egos, a smaller egos.spacing_m, or a longer road (e.g. 'lanesim "
+                f"net new highway --length-m {int(needed + 1000)}')")
+
+    # -- episodes -----------------------------------------------------------------
+
+    def reset(self, seed: int | None = None) -> dict[str, tuple[dict, dict]]:
+        """Restart SUMO from the warmed-up traffic of ``seed`` and place every ego; each
+        ego's first observation and info."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.sumo_seed = (int(seed) % SUMO_SEED_RANGE if seed is not None
+                          else int(self.rng.integers(0, SUMO_SEED_RANGE)))
+        wall_start = time.perf_counter()
+        sc = self.scenario
+        self._traffic.begin(self._sim, self.sumo_seed)
+        first = self.network.edges[self.route[0]]
+        if sc.ego.start_lane == "random":
+            start_lane = int(self.rng.integers(0, first.lane_count))
+        else:
+            start_lane = min(int(sc.ego.start_lane), first.lane_count - 1)
+        self._claims, self._pending, self._parked = {}, set(), set()
+        starts = []
+        for ego, (s, lane) in zip(self.ids, self._start_targets(start_lane), strict=True):
+            place = self._free_place_near(s, lane, skip=ego)
+            for other in range(first.lane_count):  # none on its lane: the nearest on any
+                found = self._free_place_near(s, other, skip=ego) if other != lane else None
+                if found is not None and (place is None or abs(
+                        self._s(found) - s) < abs(self._s(place) - s)):
+                    place = found
+            if place is None:
+                raise LanesimError("egos", f"no free place for {ego} near {s:,.0f} m along "
+                                   "the route", "lower the traffic density or the ego "
+                                   "count, or change egos.gap_m / egos.spacing_m")
+            self._claims[ego] = place
+            starts.append((ego, self._route_from(place.edge_id), place.lane_index, place.pos_m))
+        snaps = self._sim.add_egos(starts, EGO_TYPE_ID, context_range_m=self._context_m)
+        self._claims = {}
+        mode = self.ego_driver.control_mode(sc.ego.safety)
+        for ego in self.ids:
+            self._sim.set_control(mode, ego)
+        return {ego: self.episodes[ego].begin(snaps[ego], self._sim, self.sumo_seed,
+                                              self._lane_count(snaps[ego]), wall_start)
+                for ego in self.ids}
+
+    @property
+    def _context_m(self) -> float:
+        return max(self.scenario.observation.reach_m, 100.0)
+
+    def _s(self, place: Place) -> float:
+        return self.coords.s(place.edge_id, place.pos_m)
+
+    def _route_from(self, edge_id: str) -> tuple[str, ...]:
+        """The ego route from ``edge_id`` on (an ego enters SUMO on its route's first edge)."""
+        return self.route[self.route.index(edge_id):]
+
+    def _start_targets(self, start_lane: int) -> list[tuple[float, int]]:
+        """(route position, lane) each ego is meant to start at."""
+        sc = self.scenario
+        lanes = self.network.edges[self.route[0]].lane_count
+        entry = self._first_s()
+        if sc.egos.placement == "spread":
+            return [(entry + i * sc.spread_spacing_m, start_lane)
+                    for i in range(sc.egos.count)]
+        # together: one behind the other, ``gap_m`` apart, on lanes taken in turn
+        return [(entry + i * sc.egos.gap_m, (start_lane + i) % lanes)
+                for i in range(sc.egos.count)]
+
+    @property
+    def live(self) -> list[str]:
+        """The egos whose episode is running, in ego order."""
+        return [ego for ego in self.ids if not self.episodes[ego].done]
+
+    def step(self, actions: dict[str, int]) -> dict[str, tuple]:
+        """One decision for every live ego, one SUMO step for all of them.
+
+        ``actions`` maps each live ego to its action. Returns per live ego ``(obs,
+        reward, terminated, truncated, info)``, and per ego :meth:`respawn` asked for
+        whose new vehicle SUMO inserted in this step, its new episode's first ``(obs,
+        0.0, False, False, info)`` with ``info["respawned"]``. (One SUMO could not
+        insert yet is placed again and comes in a later step.) An ego whose episode
+        ended is done until :meth:`respawn` or :meth:`reset`.
+        """
+        sc = self.scenario
+        live = self.live
+        missing = [ego for ego in live if ego not in actions]
+        if missing:
+            raise LanesimError("actions", f"no action for {', '.join(missing)}",
+                               "give an action for every live ego")
+        sent = {ego: self.episodes[ego].apply(actions[ego], self._sim) for ego in live}
+        snaps = self._sim.advance_egos(sc.steps_per_decision, tuple(live))
+        self._claims = {}
+        results = {ego: self.episodes[ego].finish(snaps[ego], *sent[ego]) for ego in live}
+        mode = self.ego_driver.control_mode(sc.ego.safety)
+        for ego in sorted(self._pending):
+            if not self._sim.ego_departed(ego):
+                self.respawn(ego)  # SUMO found no room there after all: another place
+                continue
+            self._pending.discard(ego)
+            self._sim.set_control(mode, ego)
+            snap = self._sim.watch_ego(ego, self._context_m)
+            obs, info = self.episodes[ego].begin(snap, self._sim, self.sumo_seed,
+                                                 self._lane_count(snap))
+            info["respawned"] = True
+            results[ego] = (obs, 0.0, False, False, info)
+        return results
+
+    def park(self, ego: str) -> None:
+        """Take a done ego off the road for the rest of the simulation."""
+        self._sim.remove_ego(ego)
+        self._parked.add(ego)
+
+    def respawn(self, ego: str) -> None:
+        """Start a done ego's next episode: SUMO inserts it in the next step at the free
+        place on the route furthest from the other egos (at least :attr:`keep_apart_m`
+        from each); that step's result for it is the new episode's first observation."""
+        if not self.episodes[ego].done:
+            raise LanesimError(ego, "respawn of an ego whose episode is running",
+                               "respawn only egos whose episode ended")
+        place = self._respawn_place(ego)
+        if place is None:
+            raise LanesimError("egos", f"no free place on the route to respawn {ego}",
+                               "use fewer egos or a longer road")
+        self._sim.respawn_ego(ego, self._route_from(place.edge_id), EGO_TYPE_ID,
+                              place.lane_index, place.pos_m)
+        self._claims[ego] = place
+        self._pending.add(ego)
+        self._parked.discard(ego)
+
+    @property
+    def pending(self) -> frozenset[str]:
+        """Egos SUMO is to insert in the next step (asked to respawn)."""
+        return frozenset(self._pending)
+
+    def _ego_positions(self, skip: str) -> list[float]:
+        positions = []
+        for other in self.ids:
+            if other == skip:
+                continue
+            if other in self._claims:
+                claim = self._claims[other]
+                positions.append(self.coords.s(claim.edge_id, claim.pos_m))
+                continue
+            state = self.episodes[other].ego
+            if state is None:
+                continue
+            s = self.coords.s(state.road_id, state.lane_pos_m)
+            if s is not None:
+                positions.append(s)
+        return positions
+
+    def _respawn_place(self, ego: str) -> Place | None:
+        sc = self.scenario
+        others = self._ego_positions(ego)
+        low = self._first_s() + ENTRY_CLEAR_M  # not where SUMO inserts new traffic
+        # Room to drive a whole episode at top speed where the road allows (half of it
+        # at most): an episode that ends by arriving is cut short.
+        room = min(sc.ego.max_speed_mps * sc.episode.duration_s, 0.5 * self.route_length_m)
+        high = max(self.route_length_m - room - ARRIVAL_MARGIN_M, low + 1.0)
+        candidates = np.linspace(low, high, RESPAWN_CANDIDATES)
+        distance = np.array([min((abs(c - o) for o in others), default=np.inf)
+                             for c in candidates])
+        order = np.argsort(-distance, kind="stable")
+        for k in order:
+            if distance[k] < self.keep_apart_m:
+                break
+            lanes = self._lanes_at(float(candidates[k]))
+            for lane in self.rng.permutation(lanes):
+                place = self._free_place_near(float(candidates[k]), int(lane), skip=ego,
+                                              search_m=100.0)
+                if place is not None and self.coords.s(place.edge_id, place.pos_m) < low:
+                    place = None
+                if place is not None:
+                    return place
+        return None
+
+    def _lanes_at(self, s: float) -> list[int]:
+        edge, _ = self._edge_at(s)
+        return list(range(self.network.edges[edge].lane_count))
+
+    def _edge_at(self, s: float) -> tuple[str, float]:
+        """The route edge at route position ``s`` and the position along it."""
+        for edge_id in self.route:
+            start = self.coords.start_m[edge_id]
+            length = self.network.edges[edge_id].length_m
+            if s < start + length:
+                return edge_id, max(0.0, s - start)
+        last = self.route[-1]
+        return last, self.network.edges[last].length_m - 1.0
+
+    def _free_place_near(self, s: float, lane_index: int, skip: str,
+                         search_m: float = 400.0) -> Place | None:
+        """The free place on ``lane_index`` nearest to route position ``s`` (within
+        ``search_m``), and the speed to start at there (see :func:`gap_fits`); other egos
+        and places given this step count as vehicles. None if there is none."""
+        cap = min(self.scenario.ego.max_speed_mps, RESPAWN_SPEED_SHARE *
+                  max(self.network.edges[e].speed_mps for e in self.route))
+        best: tuple[float, Place] | None = None
+        for k, edge_id in enumerate(self.route):
+            start = self.coords.start_m[edge_id]
+            edge = self.network.edges[edge_id]
+            if start > s + search_m or start + edge.length_m < s - search_m:
+                continue
+            lane = min(lane_index, edge.lane_count - 1)
+            others = [(-np.inf, 0.0), *self._vehicles_around(k, lane, skip), (np.inf, 0.0)]
+            target = s - start
+            for (behind, v_behind), (ahead, v_ahead) in zip(others[:-1], others[1:],
+                                                             strict=True):
+                speed = min(cap, v_ahead) if np.isfinite(ahead) else cap
+                low, high = gap_fits(behind, v_behind, ahead, speed)
+                low, high = max(low, PLACE_MARGIN_M), min(high, edge.length_m - PLACE_MARGIN_M)
+                if low > high:
+                    continue
+                pos = min(max(target, low), high)
+                miss = abs(start + pos - s)
+                if miss <= search_m and (best is None or miss < best[0]):
+                    best = (miss, Place(edge_id, lane, float(pos), float(speed)))
+        return None if best is None else best[1]
+
+    def _vehicles_around(self, k: int, lane: int, skip: str) -> list[tuple[float, float]]:
+        """(front position, speed) of the vehicles on lane ``lane`` of route edge ``k`` and
+        of its neighbours on the route, in edge ``k``'s coordinates, front to back sorted."""
+        found = []
+        here = self.network.edges[self.route[k]]
+        for j in (k - 1, k, k + 1):
+            if not 0 <= j < len(self.route):
+                continue
+            edge = self.network.edges[self.route[j]]
+            offset = -edge.length_m if j < k else here.length_m if j > k else 0.0
+            lane_id = f"{edge.id}_{min(lane, edge.lane_count - 1)}"
+            found += [(p + offset, v) for vid, p, v in self._sim.lane_vehicles(lane_id)
+                      if vid != skip and vid not in self._claims]
+            found += [(c.pos_m + offset, c.speed_mps) for other, c in self._claims.items()
+                      if other != skip and c.lane_id == lane_id]
+        return sorted(found)
+
+    def _lane_count(self, snap: Snapshot) -> int:
+        if snap.ego is not None and snap.ego.road_id in self.network.edges:
+            return self.network.edges[snap.ego.road_id].lane_count
+        return self.network.edges[self.route[0]].lane_count
+
+    # -- pictures and the end ---------------------------------------------------------
+
+    def frames(self) -> list[np.ndarray]:
+        """Every live ego's video frame (HUD included), in ego order."""
+        return [video_frame(self.episodes[ego], self.renderer, self.road_frame)
+                for ego in self.live]
+
+    def group_frame(self) -> np.ndarray:
+        """The egos' video frames side by side, in rows of at most four."""
+        frames = self.frames()
+        size = frames[0].shape
+        per_row = min(4, len(frames))
+        rows = []
+        for k in range(0, len(frames), per_row):
+            row = frames[k:k + per_row]
+            row += [np.zeros(size, np.uint8)] * (per_row - len(row))
+            rows.append(np.concatenate(row, axis=1))
+        return np.concatenate(rows, axis=0)
+
+    def close(self) -> None:
+        self._sim.close()
+        self._traffic.close()
+        for episode in self.episodes.values():
+            episode.done = True
+
+
+def gap_fits(behind_m: float, behind_speed_mps: float, ahead_m: float,
+             speed_mps: float) -> tuple[float, float]:
+    """Where between a follower's front (``behind_m``) and a leader's front (``ahead_m``)
+    an ego going ``speed_mps`` (no faster than its leader) can be put: the interval
+    of front positions that keeps :data:`HEADWAY_S` plus the standstill gap to the
+    leader's rear, and leaves the follower the same plus :data:`CLOSING_S` per m/s it is
+    faster. Empty when low > high."""
+    low = (behind_m + EGO_LENGTH_M + STANDSTILL_M + HEADWAY_S * behind_speed_mps
+           + CLOSING_S * max(0.0, behind_speed_mps - speed_mps))
+    high = ahead_m - LONGEST_M - STANDSTILL_M - HEADWAY_S * speed_mps
+    return low, high
