@@ -35,9 +35,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
-# The pure unit tests: everything not marked `sumo` (seconds, no simulation).
+# The unit tests: everything not marked `sumo` or `slow` (no simulation, no worker
+# processes; under a minute here).
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not sumo" -q
+	$(PY) -m pytest -m "not sumo and not slow" -q
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check lanesim tests benchmarks studies scripts examples docs

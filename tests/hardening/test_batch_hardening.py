@@ -57,6 +57,7 @@ def _manifest(out: Path) -> dict:
 # -- an episode that never ends is killed with its worker ---------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["local", "ray"])
 def test_a_stuck_episode_times_out_and_the_batch_goes_on(tmp_path, run_cli, stuck_on_path,
                                                          backend):
@@ -93,6 +94,7 @@ def test_the_default_limit_is_generous():
 # -- SIGTERM is Ctrl-C; a SIGKILLed run is marked by the next one --------------------
 
 
+@pytest.mark.slow
 def test_sigterm_ends_workers_and_marks_the_manifest(tmp_path, stuck_on_path):
     spec = write_spec(tmp_path / "hang.toml", scenarios=["highway3/light"],
                       agents=["python:stuck_agents:SleepAlways"], seeds=[0, 1])
@@ -116,6 +118,7 @@ def test_sigterm_ends_workers_and_marks_the_manifest(tmp_path, stuck_on_path):
     assert record["status"] == "interrupted" and record["runs"][-1]["status"] == "interrupted"
 
 
+@pytest.mark.slow
 def test_a_sigkilled_run_is_marked_interrupted_by_the_next(tmp_path, run_cli, stuck_on_path):
     spec = write_spec(tmp_path / "hang.toml", scenarios=["highway3/light"],
                       agents=["python:stuck_agents:SleepAlways"], seeds=[0])
@@ -144,6 +147,7 @@ def test_a_sigkilled_run_is_marked_interrupted_by_the_next(tmp_path, run_cli, st
 # -- the folder lock has no window -------------------------------------------------
 
 
+@pytest.mark.slow
 def test_eight_simultaneous_starts_into_a_new_folder_run_once(tmp_path, stuck_on_path,
                                                               monkeypatch):
     release = tmp_path / "release"

@@ -7,12 +7,15 @@ segfault would) on seed 1; both come from ``faulty_agents`` through
 
 from __future__ import annotations
 
+import pytest
+
 from tests.experiments.batch.batch_helpers import keys_of, read_rows, write_spec
 from tests.experiments.batch.faulty_agents import FAILING_SEED, MESSAGE
 
 AGENTS = ["random", "python:faulty_agents:RaiseOnSeed", "python:faulty_agents:ExitOnSeed"]
 
 
+@pytest.mark.slow
 def test_failing_episodes_are_recorded_and_the_batch_goes_on(tmp_path, run_cli,
                                                              faulty_on_path):
     spec = write_spec(tmp_path / "faulty.toml", scenarios=["highway3/dense"], agents=AGENTS,
