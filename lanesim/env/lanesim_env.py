@@ -140,6 +140,11 @@ class LanesimEnv(gym.Env):
         else:
             self.scenario = load_scenario(scenario, overrides)
         sc = self.scenario
+        if sc.egos.count > 1:
+            raise LanesimError(str(sc.source or sc.name),
+                               f"[egos] count = {sc.egos.count}: this env drives one ego",
+                               "use lanesim.env.parallel.parallel_env (PettingZoo) or "
+                               "gymnasium.make_vec(..., num_envs=N) for many egos")
         self.render_mode = render_mode
         self.ego_driver = EgoDriver(ego_driver)
         self.metadata = {**self.metadata,
