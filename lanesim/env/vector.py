@@ -79,8 +79,9 @@ class LanesimVectorEnv(VectorEnv):
             if ego in results:
                 obs, rewards[i], terminations[i], truncations[i], info = results[ego]
                 self._last[i] = obs
-            else:  # still waiting for SUMO to insert it
-                info = {"respawning": True}
+            else:  # still waiting for SUMO to insert it: any action will do
+                info = {"respawning": True,
+                        "action_mask": np.ones(self.single_action_space.n, np.int8)}
             infos = self._add_info(infos, info, i)
             if terminations[i] or truncations[i]:
                 self.egos.respawn(ego)

@@ -262,3 +262,21 @@ def test_a_run_with_the_learner_thread_resumes_as_an_inline_one_does(tmp_path, t
         state = load_checkpoint(tmp_path / str(lag))
         counts[lag] = (state["step"], state["updates"])
     assert counts[8] == counts[0] and counts[0][0] == 170 and counts[0][1] > 10
+
+
+@pytest.mark.sumo
+def test_training_on_spread_egos_of_one_sumo_is_deterministic_per_seed(
+        tmp_path, tiny_scenario):
+    cfg = dataclasses.replace(config(tiny_scenario, "sensor", steps=240), num_envs=3,
+                              vector_env="egos")
+    weights = []
+    for run in ("a", "b"):
+        ckpt = train(cfg, tmp_path / run, quiet=True, log=lambda *_: None)
+        state = load_checkpoint(ckpt)
+        assert state["step"] == 240 and state["updates"] > 0
+        weights.append(state["online"])
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    other = train(dataclasses.replace(cfg, seed=4), tmp_path / "c", quiet=True,
+                  log=lambda *_: None)
+    assert not all(torch.equal(weights[0][k], load_checkpoint(other)["online"][k])
+                   for k in weights[0])

@@ -33,7 +33,11 @@ class DQNConfig:
     dueling: bool = option(False, doc="dueling value/advantage head")
     total_steps: int = option(200_000, min=1, doc="environment steps (decisions) to train "
                               "for, over all envs")
-    num_envs: int = option(1, min=1, doc="parallel environments (AsyncVectorEnv, spawn)")
+    num_envs: int = option(1, min=1, doc="parallel environments (see vector_env)")
+    vector_env: str = option("processes", choices=("processes", "egos"), doc="how parallel "
+                             "envs run: 'processes' (one env per worker process, "
+                             "AsyncVectorEnv) or 'egos' (num_envs spread egos in one SUMO in "
+                             "this process, lanesim.env.vector; the road must fit them)")
     seed: int = option(0, min=0, doc="seeds torch, numpy, exploration and the environments")
     buffer_size: int = option(100_000, min="batch_size", doc="replay memory capacity in "
                               "transitions")

@@ -12,6 +12,7 @@ import torch
 
 from lanesim.agents.dqn.config import DQNConfig
 from lanesim.env.lanesim_env import LanesimEnv
+from lanesim.env.vector import LanesimVectorEnv
 
 
 def scenario_overrides(cfg: DQNConfig) -> dict:
@@ -43,12 +44,17 @@ def env_processes(cfg: DQNConfig) -> bool:
     """Does a training run step its envs in worker processes? Yes with several envs,
     and with the learner thread (one env too); one env beside inline updates stays in
     this process, where it takes turns with the learner anyway."""
+    if cfg.vector_env == "egos":
+        return False
     return cfg.num_envs > 1 or cfg.learner_lag > 0
 
 
 def make_vector_env(cfg: DQNConfig, num_envs: int,
                     processes: bool | None = None) -> gym.vector.VectorEnv:
-    """``num_envs`` envs, in worker processes (by default when there are several)."""
+    """``num_envs`` envs: spread egos of one SUMO (``vector_env = "egos"``), or in worker
+    processes (by default when there are several)."""
+    if cfg.vector_env == "egos":
+        return LanesimVectorEnv(num_envs, cfg.scenario, overrides=scenario_overrides(cfg))
     processes = num_envs > 1 if processes is None else processes
     fns = [make_env(cfg.scenario, scenario_overrides(cfg), worker=processes)
            for _ in range(num_envs)]
