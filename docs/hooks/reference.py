@@ -36,7 +36,7 @@ from mkdocs.exceptions import PluginError
 
 PLACEHOLDER = re.compile(r"^<!-- lanesim:(keys|cli|kpi-columns)\b(.*?)-->\s*$", re.M)
 REST = re.compile(r"^<!-- lanesim:scenario-rest -->\s*$", re.M)
-HELP_COLUMNS = "96"
+HELP_COLUMNS = "88"
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:
