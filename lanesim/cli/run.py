@@ -16,7 +16,7 @@ from lanesim.cli.common import display_problem, non_negative_int, positive_int
 from lanesim.core.errors import LanesimError
 from lanesim.core.tables import format_table
 
-TABLE_COLUMNS = ["agent", "seed", "episode", "avg_speed_kmh", "distance_m", "overtakes",
+TABLE_COLUMNS = ["agent", "seed", "episode", "ego", "avg_speed_kmh", "distance_m", "overtakes",
                  "overtaken_by", "lane_changes", "collisions", "reason"]
 
 
@@ -45,8 +45,7 @@ def add_parser(sub) -> None:
 def main(options: argparse.Namespace) -> int:
     from lanesim.agents.registry import agent_overrides, ego_driver_for, make_agent
     from lanesim.core.atomic import check_output_folder, make_output_folder
-    from lanesim.env import LanesimEnv
-    from lanesim.env.episode import run_episode
+    from lanesim.env.episode import make_env, run_episodes
     from lanesim.experiments.episode_log import EpisodeLog
     from lanesim.observe.video import write_video
 
@@ -64,8 +63,8 @@ def main(options: argparse.Namespace) -> int:
     overrides = agent_overrides(options.agent)
     if options.safety:
         overrides.setdefault("ego", {})["safety"] = options.safety
-    env = LanesimEnv(options.scenario, backend=backend, gui=options.gui,
-                     ego_driver=ego_driver_for(options.agent), overrides=overrides)
+    env = make_env(options.scenario, backend=backend, gui=options.gui,
+                   ego_driver=ego_driver_for(options.agent), overrides=overrides)
     try:
         policy = make_agent(options.agent, env.observation_space)
         log = EpisodeLog(options.out / "episodes.csv")
@@ -81,11 +80,11 @@ def main(options: argparse.Namespace) -> int:
         for episode in tqdm(todo, desc=f"{options.agent} episodes",
                             disable=options.quiet, unit="ep"):
             frames = [] if options.video and episode == todo[0] else None
-            row = run_episode(env, policy, options.seed, episode, frames)
+            episode_rows = run_episodes(env, policy, options.seed, episode, frames)
             # Made once an episode has finished: a scenario that cannot start leaves no folder.
             make_output_folder(options.out)
-            log.append([row])
-            rows.append(row)
+            log.append(episode_rows)
+            rows += episode_rows
             if frames:
                 path = write_video(frames, options.out / f"episode{episode}.mp4",
                                    options.video_fps)

@@ -428,6 +428,14 @@ class ManyEgos:
             return self.network.edges[snap.ego.road_id].lane_count
         return self.network.edges[self.route[0]].lane_count
 
+    def min_gap_m(self) -> float:
+        """The smallest distance between two live egos' centres now (inf with fewer)."""
+        centres = np.array([self.episodes[ego].ego.centre_m for ego in self.live])
+        if len(centres) < 2:
+            return np.inf
+        d = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
+        return float(d[np.triu_indices(len(centres), 1)].min())
+
     # -- pictures and the end ---------------------------------------------------------
 
     def frames(self) -> list[np.ndarray]:

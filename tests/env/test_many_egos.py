@@ -205,7 +205,7 @@ def test_bad_egos_settings_are_one_line(egos, message):
 @pytest.mark.parametrize(("egos", "message"), [
     ("count = 0", "egos.count = 0 is out of range (egos.count must be >= 1 and <= 64)"),
     ('placement = "apart"', "egos.placement = 'apart' is not allowed"),
-    ("count = 4", "[egos] count = 4: this env drives one ego"),
+    ('count = 20\nplacement = "spread"', "20 spread egos 400 m apart need a route of 8,100 m"),
 ])
 def test_bad_egos_in_a_scenario_file_are_one_line_and_exit_2(tmp_path, run_cli, egos, message):
     scenario = tmp_path / "egos.toml"
@@ -215,3 +215,19 @@ def test_bad_egos_in_a_scenario_file_are_one_line_and_exit_2(tmp_path, run_cli, 
     assert result.status == 2
     assert message in result.error_line()
     assert not out.exists()
+
+
+def test_a_group_episode_writes_one_row_per_ego_with_the_groups_columns(tmp_path, run_cli):
+    out = tmp_path / "run"
+    result = run_cli("--quiet", "run", "highway3/together4", "--agent", "keep_lane",
+                     "--out", str(out))
+    assert result.status == 0, result.err
+    import pandas as pd
+
+    rows = pd.read_csv(out / "episodes.csv")
+    assert list(rows["ego"]) == [0, 1, 2, 3]
+    assert (rows["egos"] == 4).all() and rows["reason"].eq("timeout").all()
+    group = rows["group_avg_speed_mps"].iloc[0]
+    assert group == pytest.approx(rows["avg_speed_mps"].mean())
+    assert (rows["group_avg_speed_mps"] == group).all()
+    assert rows["min_ego_gap_m"].iloc[0] > 0 and (rows["ego_collisions"] == 0).all()

@@ -292,10 +292,10 @@ def _drive(runner, todo: list[Task], log: EpisodeLog, result: BatchResult,
             for task, outcome in runner.wait():
                 round_trip = time.perf_counter() - sent_at.pop(task.key)
                 if outcome.ok:
-                    log.append([outcome.row])
+                    log.append(outcome.rows)
                     result.ran += 1
                     result.timings.append((round_trip, outcome.worker_s,
-                                           float(outcome.row.get("wall_time_s") or 0.0),
+                                           float(outcome.rows[0].get("wall_time_s") or 0.0),
                                            time.perf_counter() - started))
                     bar.update()
                     continue

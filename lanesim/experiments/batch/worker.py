@@ -1,12 +1,13 @@
 """The worker side of a batch: run one episode task in this process, keep the env.
 
-libsumo runs one simulation per process, so a worker owns at most one
-``LanesimEnv``: it is kept across tasks with the same (scenario, overrides,
-ego driver) — a reset reloads SUMO in milliseconds — and closed before another
-is made. Policies are kept per agent spec alongside it (a checkpoint loads
-once). An episode that raises becomes a failed :class:`TaskResult` carrying the
-message and traceback; the env is thrown away, so a retry starts clean. Both
-the local backend's processes and the Ray backend's actors use this class.
+libsumo runs one simulation per process, so a worker owns at most one env (a
+``LanesimEnv``, or a ``ManyEgos`` group for ``[egos] count`` > 1): it is kept across
+tasks with the same (scenario, overrides, ego driver) — a reset reloads SUMO in
+milliseconds — and closed before another is made. Policies are kept per agent spec
+alongside it (a checkpoint loads once). An episode that raises becomes a failed
+:class:`TaskResult` carrying the message and traceback; the env is thrown away, so a
+retry starts clean. Both the local backend's processes and the Ray backend's actors
+use this class.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from lanesim.experiments.batch.spec import Task
 @dataclass
 class TaskResult:
     ok: bool
-    row: dict[str, Any] | None = None
+    #: The episode's KPI rows: one, or one per ego of a group.
+    rows: list[dict[str, Any]] | None = None
     error: str = ""
     detail: str = ""
     #: Seconds the worker spent on the task, env set-up included.
@@ -44,7 +46,7 @@ class EpisodeWorker:
         self._policies: dict[str, Any] = {}
 
     def run(self, task: Task) -> TaskResult:
-        from lanesim.env.episode import run_episode
+        from lanesim.env.episode import run_episodes
 
         start = time.perf_counter()
         try:
@@ -55,7 +57,7 @@ class EpisodeWorker:
 
                 policy = self._policies[task.agent] = make_agent(task.agent,
                                                                  env.observation_space)
-            row = run_episode(env, policy, task.seed, task.episode)
+            rows = run_episodes(env, policy, task.seed, task.episode)
         except Exception as err:  # any failure of one episode is reported, not fatal
             self.close()
             message = f"{type(err).__name__}: {err}"
@@ -63,17 +65,18 @@ class EpisodeWorker:
                               worker_s=time.perf_counter() - start)
         # The rows are keyed by the spec's names (resume matches them), whatever a
         # policy calls itself.
-        row["scenario"], row["agent"] = task.label, task.agent
-        return TaskResult(ok=True, row=row, worker_s=time.perf_counter() - start)
+        for row in rows:
+            row["scenario"], row["agent"] = task.label, task.agent
+        return TaskResult(ok=True, rows=rows, worker_s=time.perf_counter() - start)
 
     def _env_for(self, task: Task):
         if self._env is not None and self._env_key == task.env_key:
             return self._env
         self.close()  # only one SUMO per process: the old env goes first
-        from lanesim.env import LanesimEnv
+        from lanesim.env.episode import make_env
 
-        self._env = LanesimEnv(task.scenario, ego_driver=task.ego_driver,
-                               overrides=task.overrides or None)
+        self._env = make_env(task.scenario, ego_driver=task.ego_driver,
+                             overrides=task.overrides or None)
         self._env_key = task.env_key
         return self._env
 

@@ -4,10 +4,10 @@ Agents run on the same seeds meet the same traffic, so their episodes are
 paired samples: the per-episode difference to the baseline has much less
 spread than either agent's KPI, and its interval separates agents whose own
 (unpaired) intervals overlap. Within a scenario, an agent's row and the
-baseline's row are a pair when they share :data:`PAIR_KEY`: the seed and the
-episode, which with the scenario's label (spec variants such as
-``highway3/dense[safety=none]`` have their own) fix the SUMO seed and so the
-traffic. The ``safety`` column is not part of the key: it says how the ego
+baseline's row are a pair when they share :data:`PAIR_KEY`: the seed, the
+episode and the ego (its index in a group; 0 alone), which with the scenario's label
+(spec variants such as ``highway3/dense[safety=none]`` have their own) fix the SUMO
+seed and so the traffic. The ``safety`` column is not part of the key: it says how the ego
 was guarded, and an ego SUMO drives (``sumo``, ``keep_lane``) is always
 guarded, also in a ``safety = "none"`` scenario, where it is the natural
 baseline. Rows with ``reason=error`` take no part; a
@@ -52,7 +52,7 @@ from lanesim.experiments.report.summary import MIN_EPISODES, SUMMARY_KPIS, group
 
 PAIRED = "paired.csv"
 #: What makes two rows of one scenario the same episode (the same traffic).
-PAIR_KEY = ["seed", "episode"]
+PAIR_KEY = ["seed", "episode", "ego"]
 #: Whole-number columns (empty on the baseline's row, so not plain ints).
 COUNTS = ["episodes", "collision_episodes", "pairs", "unpaired_agent", "unpaired_baseline"]
 #: (KPI, "ratio" or "diff", printed heading, decimals) of the printed table.

@@ -35,6 +35,8 @@ def read_episodes(path: Path) -> pd.DataFrame:
     """``episodes.csv`` with the key columns typed (scenario and agent stay strings)."""
     frame = pd.read_csv(path, dtype={"scenario": str, "agent": str, "reason": str,
                                      "message": str}, keep_default_na=True)
+    if "ego" not in frame:  # written before groups of egos: every row is ego 0
+        frame["ego"] = 0
     for kpi in SUMMARY_KPIS:
         if kpi in frame:
             frame[kpi] = pd.to_numeric(frame[kpi], errors="coerce")
