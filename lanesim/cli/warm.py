@@ -33,7 +33,7 @@ def add_parser(sub) -> None:
 
 def main(options: argparse.Namespace) -> int:
     from lanesim.core.seeds import episode_seed
-    from lanesim.env import LanesimEnv
+    from lanesim.env.episode import make_env
     from lanesim.sim.warm_states import cache_root
 
     sumo_seeds = None
@@ -42,7 +42,7 @@ def main(options: argparse.Namespace) -> int:
                       for e in range(options.episodes)]
     rows = []
     for name in options.scenarios:
-        env = LanesimEnv(name, overrides={"observation": {"image": False, "sensor": False}})
+        env = make_env(name, overrides={"observation": {"image": False, "sensor": False}})
         try:
             if env.scenario.reset_mode != "warm_state":
                 raise LanesimError(name, "this scenario simulates its warm-up at every reset",

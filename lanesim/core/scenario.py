@@ -247,8 +247,9 @@ class EgosConfig:
     gap_m: float = option(40.0, min=10.0, max=500.0, doc="'together': distance along the "
                           "route between neighbouring egos of the group at the start")
     spacing_m: float = option(0.0, min=0.0, max=20_000.0, doc="'spread': distance along the "
-                              "route between neighbouring egos (0: the least that keeps "
-                              "every ego out of the others' observation reach and windows)")
+                              "route between neighbouring egos (0: spread evenly over the "
+                              "route, leaving the last ego an episode's drive, and at least "
+                              "twice the observation reach plus 100 m)")
 
 
 @dataclass(frozen=True)
@@ -287,15 +288,12 @@ class Scenario:
 
     @property
     def spread_spacing_m(self) -> float:
-        """Route distance between neighbouring ``spread`` egos: ``egos.spacing_m``, or
-        the least that keeps each ego's surroundings (its observation reach, or its traffic
-        window) apart from every other's, plus a margin."""
+        """The least route distance between neighbouring ``spread`` egos:
+        ``egos.spacing_m``, or twice the observation reach plus a margin, so that no
+        ego's surroundings reach another's."""
         if self.egos.spacing_m > 0:
             return self.egos.spacing_m
-        window = self.window
-        side_m = (max(window.behind_m, window.ahead_m) if window is not None
-                  else self.observation.reach_m + WINDOW_MARGIN_M)
-        return 2.0 * side_m
+        return 2.0 * (self.observation.reach_m + WINDOW_MARGIN_M)
 
     def replace(self, **sections) -> Scenario:
         """A copy with whole sections or section keys changed, re-validated."""

@@ -9,8 +9,9 @@ SUMO steps once per decision for all of them.
   apart along it, on lanes taken in turn from the start lane. They share the same
   traffic, interact, and can collide with each other (a collision between two egos is
   counted for both).
-- ``placement = "spread"``: the egos start ``Scenario.spread_spacing_m`` apart, so no
-  ego ever sees another: statistically independent episodes, for throughput.
+- ``placement = "spread"``: the egos start spread evenly along the route
+  (:attr:`ManyEgos.spacing_m`; at least twice the observation reach plus a margin
+  apart), so no ego sees another: nearly independent episodes, for throughput.
 
 An ego whose episode ended can **respawn** (:meth:`ManyEgos.respawn`): SUMO inserts
 it afresh in the next step at a free place on the route away from every other ego —
@@ -21,8 +22,8 @@ PettingZoo env takes egos whose episode ended off the road (:meth:`ManyEgos.park
 the vector env respawns them.
 
 The whole road is simulated (``[traffic] window`` applies to the single-ego env), so
-a spread run's road holds ``count × spacing`` of traffic: SUMO's cost per ego is that
-of ``spacing`` of road.
+SUMO's cost per ego is that of the road's length ÷ ``count``: choose the road for the
+ego count.
 """
 
 from __future__ import annotations
@@ -191,6 +192,23 @@ class ManyEgos:
                 f"use fewer egos, a smaller egos.spacing_m, or a longer road (e.g. 'lanesim "
                 f"net new highway --length-m {int(needed + 1000)}')")
 
+    @property
+    def spacing_m(self) -> float:
+        """Route distance between neighbouring ``spread`` egos at the start: as set, or
+        spread evenly between the entry and an episode's drive before the route's end,
+        at least :attr:`Scenario.spread_spacing_m`."""
+        sc = self.scenario
+        if sc.egos.spacing_m > 0 or sc.egos.count == 1:
+            return sc.spread_spacing_m
+        usable = self.route_length_m - self._episode_room_m() - self._first_s()
+        return max(sc.spread_spacing_m, usable / (sc.egos.count - 1))
+
+    def _episode_room_m(self) -> float:
+        """Road an ego should have ahead for a whole episode at top speed (half the route
+        at most): an episode that ends by arriving is cut short."""
+        sc = self.scenario
+        return min(sc.ego.max_speed_mps * sc.episode.duration_s, 0.5 * self.route_length_m)
+
     # -- episodes -----------------------------------------------------------------
 
     def reset(self, seed: int | None = None) -> dict[str, tuple[dict, dict]]:
@@ -249,8 +267,7 @@ class ManyEgos:
         lanes = self.network.edges[self.route[0]].lane_count
         entry = self._first_s()
         if sc.egos.placement == "spread":
-            return [(entry + i * sc.spread_spacing_m, start_lane)
-                    for i in range(sc.egos.count)]
+            return [(entry + i * self.spacing_m, start_lane) for i in range(sc.egos.count)]
         # together: one behind the other, ``gap_m`` apart, on lanes taken in turn
         return [(entry + i * sc.egos.gap_m, (start_lane + i) % lanes)
                 for i in range(sc.egos.count)]
@@ -339,13 +356,9 @@ class ManyEgos:
         return positions
 
     def _respawn_place(self, ego: str) -> Place | None:
-        sc = self.scenario
         others = self._ego_positions(ego)
         low = self._first_s() + ENTRY_CLEAR_M  # not where SUMO inserts new traffic
-        # Room to drive a whole episode at top speed where the road allows (half of it
-        # at most): an episode that ends by arriving is cut short.
-        room = min(sc.ego.max_speed_mps * sc.episode.duration_s, 0.5 * self.route_length_m)
-        high = max(self.route_length_m - room - ARRIVAL_MARGIN_M, low + 1.0)
+        high = max(self.route_length_m - self._episode_room_m() - ARRIVAL_MARGIN_M, low + 1.0)
         candidates = np.linspace(low, high, RESPAWN_CANDIDATES)
         distance = np.array([min((abs(c - o) for o in others), default=np.inf)
                              for c in candidates])
@@ -427,6 +440,13 @@ class ManyEgos:
         if snap.ego is not None and snap.ego.road_id in self.network.edges:
             return self.network.edges[snap.ego.road_id].lane_count
         return self.network.edges[self.route[0]].lane_count
+
+    def warm(self, seeds: list[int] | None = None) -> tuple[int, int]:
+        """Build the warmed-up states (of the whole road) that episodes with ``seeds``
+        start from, ahead of time; returns (states needed, states built)."""
+        for episode in self.episodes.values():
+            episode.done = True
+        return self._traffic.pool().warm(self._sim, seeds)
 
     def min_gap_m(self) -> float:
         """The smallest distance between two live egos' centres now (inf with fewer)."""

@@ -158,7 +158,8 @@ def test_spread_egos_never_see_each_other():
     rng = np.random.default_rng(2)
     try:
         venv.reset(seed=6)
-        spacing = venv.egos.scenario.spread_spacing_m
+        spacing = venv.egos.spacing_m
+        assert spacing >= venv.egos.scenario.spread_spacing_m
         s = [venv.egos.coords.s(e.ego.road_id, e.ego.lane_pos_m)
              for e in venv.egos.episodes.values()]
         assert np.diff(sorted(s)).min() > 0.9 * spacing
@@ -192,8 +193,8 @@ def test_sb3_dqn_trains_on_the_vector_env_and_through_parameter_sharing():
 @pytest.mark.parametrize(("egos", "message"), [
     ({"count": 0}, "egos.count = 0 is out of range"),
     ({"placement": "apart"}, "egos.placement = 'apart' is not allowed"),
-    ({"count": 6, "placement": "spread"}, "6 spread egos 1200 m apart need a route of "
-                                          "7,300 m, the route is 6,000 m"),
+    ({"count": 16, "placement": "spread"}, "16 spread egos 400 m apart need a route of "
+                                           "6,500 m, the route is 6,000 m"),
 ])
 def test_bad_egos_settings_are_one_line(egos, message):
     with pytest.raises(LanesimError) as err:

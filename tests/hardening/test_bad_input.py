@@ -185,6 +185,7 @@ def test_a_sumo_message_with_newlines_is_one_line():
                           "(fix the network then retry)")
 
 
+@pytest.mark.sumo
 def test_batch_into_a_closed_pipe_exits_quietly(tmp_path):
     spec = write_spec(tmp_path / "spec.toml", scenarios=["highway3/light"], agents=["sumo"],
                       seeds=[0])

@@ -69,7 +69,7 @@ class BatchResult:
 def preflight(spec: BatchSpec) -> None:
     """Make each env the batch needs (SUMO does not start) and each agent for it."""
     from lanesim.agents.registry import make_agent
-    from lanesim.env import LanesimEnv
+    from lanesim.env.episode import make_env
 
     for scenario in spec.scenarios:
         by_env: dict[tuple, list[str]] = {}
@@ -79,8 +79,8 @@ def preflight(spec: BatchSpec) -> None:
             by_env.setdefault(task.env_key, []).append(agent)
         for agents in by_env.values():
             first = agents[0]
-            env = LanesimEnv(scenario.ref, ego_driver=spec.ego_drivers[first],
-                             overrides=spec.env_overrides(scenario, first))
+            env = make_env(scenario.ref, ego_driver=spec.ego_drivers[first],
+                           overrides=spec.env_overrides(scenario, first))
             try:
                 for agent in agents:
                     try:
