@@ -209,14 +209,17 @@ def _root_parser() -> argparse.ArgumentParser:
     def stop(parser, *args, **kwargs):
         raise _Built(parser)
 
-    cli._Parser.parse_args = stop
+    # parse_args goes through parse_known_args: the first parser asked to parse is the root.
+    cli._Parser.parse_known_args = stop
     try:
         cli.get_options([])
     except _Built as built:
         return built.args[0]
+    except SystemExit:
+        pass
     finally:
-        del cli._Parser.parse_args
-    raise RuntimeError("lanesim.cli.get_options did not build a parser")
+        del cli._Parser.parse_known_args
+    raise PluginError("lanesim.cli.get_options did not hand its parser to parse_known_args")
 
 
 @contextmanager
