@@ -114,7 +114,8 @@ def main(options: argparse.Namespace) -> int:
         if value is not None and f["name"] not in _OWN_FLAGS:
             fields[f["name"]] = value
     cfg = original_preset(**fields) if options.preset == "original" else DQNConfig(**fields)
-    if cfg.learning_starts >= cfg.total_steps:
+    if cfg.learning_starts >= cfg.total_steps and options.resume is None:
+        # (a resumed run keeps the settings its checkpoint saved: these flags say little)
         print(f"note: --steps {cfg.total_steps} ends inside the observing phase: no gradient "
               f"update will happen: learning starts at {cfg.learning_starts} "
               "(lower --learning-starts or raise --steps)")

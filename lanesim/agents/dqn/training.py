@@ -160,6 +160,8 @@ def restore(run: Run, observation_space: gym.spaces.Dict, resume: bool,
 class TrainingLog:
     """``training.csv``: one row per finished episode; plus the learning curve PNG."""
 
+    #: TensorBoard's summaries average the last this many episodes.
+    RECENT = 20
     FIELDS = ["step", "episode", "return", "avg_speed_kmh", "distance_m", "overtakes",
               "lane_changes", "collisions", "reason", "epsilon", "loss", "steps_per_s",
               "updates_per_s", "phase", "actor", "actor_steps_per_s", "actor_restarts"]
@@ -179,7 +181,7 @@ class TrainingLog:
             self.tb = SummaryWriter(str(folder / "tensorboard"))
         except Exception:
             self.tb = None
-        self.recent: deque = deque(maxlen=20)
+        self.recent: deque = deque(maxlen=self.RECENT)
 
     def _rewrite(self, resume_step: int | None) -> None:
         """Before a resumed run appends: drop the rows logged after the checkpoint it
@@ -208,10 +210,12 @@ class TrainingLog:
             csv.DictWriter(f, fieldnames=self.FIELDS).writerow(self._pick(row))
         self.recent.append(row)
         if self.tb is not None:
+            # One tag per summary whatever the window holds yet (the first episodes
+            # average fewer than RECENT rows): a tag per count split the curves.
             n = len(self.recent)
             for key in ("avg_speed_kmh", "overtakes", "lane_changes", "return"):
-                self.tb.add_scalar(f"last{n}/{key}", sum(r[key] for r in self.recent) / n,
-                                   row["step"])
+                self.tb.add_scalar(f"mean_of_last_{self.RECENT}/{key}",
+                                   sum(r[key] for r in self.recent) / n, row["step"])
 
     def plot(self) -> Path | None:
         import matplotlib

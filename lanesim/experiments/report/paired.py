@@ -53,6 +53,8 @@ from lanesim.experiments.report.summary import MIN_EPISODES, SUMMARY_KPIS, group
 PAIRED = "paired.csv"
 #: What makes two rows of one scenario the same episode (the same traffic).
 PAIR_KEY = ["seed", "episode", "ego"]
+#: The egos of one group episode: their pairs are averaged before the interval.
+GROUP_KEY = ["seed", "episode"]
 #: Whole-number columns (empty on the baseline's row, so not plain ints).
 COUNTS = ["episodes", "collision_episodes", "pairs", "unpaired_agent", "unpaired_baseline"]
 #: (KPI, "ratio" or "diff", printed heading, decimals) of the printed table.
@@ -107,17 +109,31 @@ def _paired_row(mine: pd.DataFrame, theirs: pd.DataFrame) -> dict:
            "unpaired_baseline": len(theirs) - len(both)}
     for kpi in SUMMARY_KPIS:
         if kpi in both:
-            values = both[[kpi, f"{kpi}@baseline"]].dropna().to_numpy(dtype=float)
+            kept = both[[kpi, f"{kpi}@baseline", *GROUP_KEY]].dropna(
+                subset=[kpi, f"{kpi}@baseline"])
         else:
-            values = np.empty((0, 2))
-        agent, base = values[:, 0], values[:, 1]
+            kept = pd.DataFrame(columns=[kpi, f"{kpi}@baseline", *GROUP_KEY])
+        agent = kept[kpi].to_numpy(dtype=float)
+        base = kept[f"{kpi}@baseline"].to_numpy(dtype=float)
         nonzero = base != 0
-        for measure, sample in (("diff", agent - base),
-                                ("ratio", agent[nonzero] / base[nonzero])):
-            mean, low, high = mean_interval(sample.tolist())
+        for measure, sample, keys in (("diff", agent - base, kept[GROUP_KEY]),
+                                      ("ratio", agent[nonzero] / base[nonzero],
+                                       kept[GROUP_KEY][nonzero])):
+            mean, low, high = mean_interval(_group_means(sample, keys))
             row.update({f"{kpi}_{measure}_pairs": len(sample), f"{kpi}_{measure}_mean": mean,
                         f"{kpi}_{measure}_ci95_low": low, f"{kpi}_{measure}_ci95_high": high})
     return row
+
+
+def _group_means(sample: np.ndarray, keys: pd.DataFrame) -> list[float]:
+    """The pairs' values, averaged within each group of egos that shared an episode: the
+    egos of one group drive in the same traffic, so their pairs are not independent and
+    the interval is over groups (one ego per episode: the values themselves)."""
+    if len(sample) == 0:
+        return []
+    frame = keys.reset_index(drop=True).assign(value=sample)
+    means = frame.groupby(GROUP_KEY, sort=False)["value"].mean()
+    return means.tolist()
 
 
 def write_paired(paired: pd.DataFrame, path: Path) -> Path:
@@ -166,8 +182,10 @@ def paired_notes(paired: pd.DataFrame) -> list[str]:
     key = ", ".join(["scenario", *PAIR_KEY])
     notes = [f"paired with '{baseline}' on the same ({key}): ratio and Δ are means over the "
              "pairs of agent / baseline and agent − baseline; ± = half-width of the paired "
-             "95 % Student-t interval (pairs − 1 degrees of freedom; no ± with 1 pair); an "
-             "interval clear of 1 (ratio) or 0 (Δ) separates the agent from the baseline",
+             "95 % Student-t interval (pairs − 1 degrees of freedom; no ± with 1 pair; the "
+             "egos of a group episode share its traffic, so their pairs are averaged per "
+             "episode first and the interval is over episodes); an interval clear of 1 "
+             "(ratio) or 0 (Δ) separates the agent from the baseline",
              "collision episodes: episodes with at least one collision / episodes, (low–high) "
              "= 95 % Wilson score interval"]
     others = paired[paired["agent"] != paired["baseline"]]
