@@ -1,77 +1,7 @@
-"""The lanesim Gymnasium environment: drive the ego through SUMO traffic.
+"""The single-ego Gymnasium environment, :class:`LanesimEnv` (its docstring is the spec).
 
-``LanesimEnv`` is registered as ``lanesim/Highway-v0`` (``highway3/dense``),
-``lanesim/HighwayCurved-v0``, ``lanesim/OnRamp-v0`` and ``lanesim/LaneDrop-v0``;
-any scenario file works with ``gymnasium.make("lanesim/Highway-v0",
-scenario="my/scenario.toml")``.
-
-**Action space** — ``Discrete(5)``, highway-env's ``DiscreteMetaAction`` order:
-
-===  ==========  ===========================================================
- 0   LANE_LEFT   lane change to the left (takes ``lane_change_duration_s``)
- 1   IDLE        keep lane and target speed
- 2   LANE_RIGHT  lane change to the right
- 3   FASTER      target speed + ``ego.speed_step_mps`` (at most ego max speed)
- 4   SLOWER      target speed − ``ego.speed_step_mps`` (at least 0)
-===  ==========  ===========================================================
-
-Each action holds for ``episode.decision_interval_s`` (default 0.5 s = one SUMO
-step of 0.5 s; the fidelity reference, ``episode.reference = true``, runs 5 steps
-of 0.1 s). A lane change to a lane that does not exist (or while one is in
-progress) is an IDLE, flagged ``info["invalid_action"]``; ``info["action_mask"]``
-says which actions are possible. With ``ego.safety = "sumo"`` SUMO's safe-speed
-and lane-change checks stay on: the ego never drives into a gap that is not
-there, and an unsafe lane change is refused (``info["refused"]``). With
-``"none"`` commands are executed as given (only the car's acceleration limits
-hold), so collisions happen and end the episode.
-
-**Observation space** — a ``Dict`` of the parts ``[observation]`` enables
-(see :mod:`lanesim.observe.stacks` for the table): ``image`` uint8 ``(stack, H,
-W)``, ``sensor`` float32 ``(stack, 360)``, ``ego`` float32 vector; and
-highway-env's types with its meaning and normalisation
-(:mod:`lanesim.observe.highway_types`): ``kinematics`` float32 ``(N, F)``,
-``occupancy_grid`` float32 ``(F, nx, ny)``, ``time_to_collision`` float32
-``(3, 3, horizon ÷ decision interval)``.
-
-**Lane detection** — with ``[observation] lane_detection = true`` the
-bird's-eye detector (:mod:`lanesim.observe.lanes`) runs on every decision's
-full-resolution frame; its estimate (lane index, offset, confidence) joins the
-``ego`` vector, ``info["lane_detection"]`` has the estimate and its score
-against the network's true lanes, the KPI row gets the episode's detection
-accuracy, and ``render()`` draws detected (magenta) over true (green) boundaries.
-
-**Rewards** — the sum of the terms in :mod:`lanesim.env.rewards` (speed, collision,
-lane change, lane centre, refused), each reported in ``info["reward_terms"]``.
-
-**Starting state** — background traffic that has run ``traffic.warmup_s``:
-with ``episode.reset = "warm_state"`` (the default) a cached warmed-up SUMO
-state (:mod:`lanesim.sim.warm_states`) loaded with ``--seed`` = the ``reset`` seed (or
-one drawn from ``self.np_random``); with ``"warmup"`` the warm-up simulated
-from that seed. Then the ego enters on its route at ``ego.depart_pos_m`` on
-``ego.start_lane`` (random lanes are drawn from ``self.np_random``) at the
-highest safe speed. With ``[traffic] window`` SUMO then keeps only the ego's
-surroundings (:mod:`lanesim.sim.window`).
-
-**Episode end** — *terminated* on a collision (``reason="collision"``) or when
-the ego reaches its route's end (``"arrived"``); *truncated* at
-``episode.duration_s`` after the ego entered (``"timeout"``) or if SUMO
-teleports the ego (``"teleport"``). The final step's ``info["kpi"]`` is the
-episode's KPI row (:mod:`lanesim.env.kpi`).
-
-**Arguments** — ``scenario`` (bundled name, file path or :class:`Scenario`),
-``render_mode`` (``None`` or ``"rgb_array"``: the full-resolution RGB frame),
-``backend`` (``"auto"``, the default: libsumo for the first env of a process,
-TraCI with one warning for any further env open at the same time, so an
-evaluation env or ``check_env``'s render check works beside a training env;
-or ``"libsumo"`` / ``"traci"`` explicitly), ``gui`` (sumo-gui, TraCI only),
-``ego_driver`` (``"agent"``; ``"sumo"``: SUMO's Krauss + LC2013 drive the ego and
-actions are ignored; ``"sumo_keep_lane"``: SUMO's speed control, no
-discretionary lane changes), ``overrides`` (``{section: {key: value}}`` merged
-into the scenario), ``render_options`` (how frames look, e.g.
-``RenderOptions(augment=...)`` for worn paint, noise and shadows; frame size and
-scale still come from ``[observation]``).
-
-**Version history** — v0: first release.
+Registered as ``lanesim/Highway-v0`` and friends; one ego per SUMO (for many egos of
+one SUMO see :mod:`lanesim.env.multi`).
 """
 
 from __future__ import annotations
@@ -122,6 +52,87 @@ def lane_widths(network: RoadNetwork) -> dict[str, float]:
 
 
 class LanesimEnv(gym.Env):
+    """The lanesim Gymnasium environment: drive the ego through SUMO traffic.
+
+    ``LanesimEnv`` is registered as ``lanesim/Highway-v0`` (``highway3/dense``),
+    ``lanesim/HighwayCurved-v0``, ``lanesim/OnRamp-v0`` and ``lanesim/LaneDrop-v0``;
+    any scenario file works with ``gymnasium.make("lanesim/Highway-v0",
+    scenario="my/scenario.toml")``.
+
+    **Action space** — ``Discrete(5)``, highway-env's ``DiscreteMetaAction`` order:
+
+    ===  ==========  ===========================================================
+     0   LANE_LEFT   lane change to the left (takes ``lane_change_duration_s``)
+     1   IDLE        keep lane and target speed
+     2   LANE_RIGHT  lane change to the right
+     3   FASTER      target speed + ``ego.speed_step_mps`` (at most ego max speed)
+     4   SLOWER      target speed − ``ego.speed_step_mps`` (at least 0)
+    ===  ==========  ===========================================================
+
+    Each action holds for ``episode.decision_interval_s`` (default 0.5 s = one SUMO
+    step of 0.5 s; the fidelity reference, ``episode.reference = true``, runs 5 steps
+    of 0.1 s). A lane change to a lane that does not exist (or while one is in
+    progress) is an IDLE, flagged ``info["invalid_action"]``; ``info["action_mask"]``
+    says which actions are possible. With ``ego.safety = "sumo"`` SUMO's safe-speed
+    and lane-change checks stay on: the ego never drives into a gap that is not
+    there, and an unsafe lane change is refused (``info["refused"]``). With
+    ``"none"`` commands are executed as given (only the car's acceleration limits
+    hold), so collisions happen and end the episode.
+
+    **Observation space** — a ``Dict`` of the parts ``[observation]`` enables
+    (see :mod:`lanesim.observe.stacks` for the table): ``image`` uint8 ``(stack, H,
+    W)``, ``sensor`` float32 ``(stack, 360)``, ``ego`` float32 vector; and
+    highway-env's types with its meaning and normalisation
+    (:mod:`lanesim.observe.highway_types`): ``kinematics`` float32 ``(N, F)``,
+    ``occupancy_grid`` float32 ``(F, nx, ny)``, ``time_to_collision`` float32
+    ``(3, 3, horizon ÷ decision interval)``.
+
+    **Lane detection** — with ``[observation] lane_detection = true`` the
+    bird's-eye detector (:mod:`lanesim.observe.lanes`) runs on every decision's
+    full-resolution frame; its estimate (lane index, offset, confidence) joins the
+    ``ego`` vector, ``info["lane_detection"]`` has the estimate and its score
+    against the network's true lanes, the KPI row gets the episode's detection
+    accuracy, and ``render()`` draws detected (magenta) over true (green) boundaries.
+
+    **Rewards** — the sum of the terms in :mod:`lanesim.env.rewards` (speed, collision,
+    lane change, lane centre, refused), each reported in ``info["reward_terms"]``.
+
+    **Starting state** — background traffic that has run ``traffic.warmup_s``:
+    with ``episode.reset = "warm_state"`` (the default) a cached warmed-up SUMO
+    state (:mod:`lanesim.sim.warm_states`) loaded with ``--seed`` = the ``reset`` seed (or
+    one drawn from ``self.np_random``); with ``"warmup"`` the warm-up simulated
+    from that seed. Then the ego enters on its route at ``ego.depart_pos_m`` on
+    ``ego.start_lane`` (random lanes are drawn from ``self.np_random``) at the
+    highest safe speed. With ``[traffic] window`` SUMO then keeps only the ego's
+    surroundings (:mod:`lanesim.sim.window`).
+
+    **Episode end** — *terminated* on a collision (``reason="collision"``) or when
+    the ego reaches its route's end (``"arrived"``); *truncated* at
+    ``episode.duration_s`` after the ego entered (``"timeout"``) or if SUMO
+    teleports the ego (``"teleport"``). The final step's ``info["kpi"]`` is the
+    episode's KPI row (:mod:`lanesim.env.kpi`).
+
+    **Arguments** — ``scenario`` (bundled name, file path or :class:`Scenario`),
+    ``render_mode`` (``None`` or ``"rgb_array"``: the full-resolution RGB frame),
+    ``backend`` (``"auto"``, the default: libsumo for the first env of a process,
+    TraCI with one warning for any further env open at the same time, so an
+    evaluation env or ``check_env``'s render check works beside a training env;
+    or ``"libsumo"`` / ``"traci"`` explicitly), ``gui`` (sumo-gui, TraCI only),
+    ``ego_driver`` (``"agent"``; ``"sumo"``: SUMO's Krauss + LC2013 drive the ego and
+    actions are ignored; ``"sumo_keep_lane"``: SUMO's speed control, no
+    discretionary lane changes), ``overrides`` (``{section: {key: value}}`` merged
+    into the scenario), ``render_options`` (how frames look, e.g.
+    ``RenderOptions(augment=...)`` for worn paint, noise and shadows; frame size and
+    scale still come from ``[observation]``).
+
+    **Many egos** — this env drives one ego and refuses ``[egos] count`` > 1; a group of
+    egos in one SUMO is :mod:`lanesim.env.parallel` (PettingZoo) or, through the
+    registered ``vector_entry_point``, ``gymnasium.make_vec(id, num_envs=K)``
+    (:mod:`lanesim.env.vector`).
+
+    **Version history** — v0: first release.
+    """
+
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, scenario: str | Path | Scenario = "highway3/dense",
