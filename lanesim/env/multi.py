@@ -128,6 +128,9 @@ class ManyEgos:
         self._image_renderer = (observation_renderer(
             self.network, self.renderer.options, obs.image_size_px, obs.image_across_m,
             obs.image_along_m, obs.image_ahead_fraction) if obs.image else None)
+        for renderer in (self.renderer, self._image_renderer):
+            if renderer is not None:  # one road mosaic per ego, not one rebuilt per render
+                renderer.tiles.mosaics_kept = sc.egos.count + 1
         self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
                                 network=self.network)
         self.road_frame = RoadFrame(self.network, self.route)

@@ -139,8 +139,10 @@ class RoadTiles:
         self._blank = np.empty((self.tile_px, self.tile_px, 3), np.uint8)
         self._blank[:] = options.background_rgb
         self._blank.flags.writeable = False  # shared by every tile with no road on it
-        self._mosaic = np.empty((2 * self.tile_px, 2 * self.tile_px, 3), np.uint8)
-        self._mosaic_key: tuple[int, int] | None = None
+        self._mosaics: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+        #: 2×2 mosaics kept: one follows one ego; a renderer that several egos of one
+        #: simulation share keeps one per ego (one alone was rebuilt at every render).
+        self.mosaics_kept = 1
         self._road, self._markings = self._road_polygons()
 
     @property
@@ -174,15 +176,23 @@ class RoadTiles:
         return _PolygonSet(road), markings
 
     def mosaic_at(self, key: tuple[int, int]) -> np.ndarray:
-        """The 2×2 block of tiles whose top-left tile is ``key``; rebuilt only when it moves."""
-        if key != self._mosaic_key:
-            t = self.tile_px
-            for dj in (0, 1):
-                for di in (0, 1):
-                    self._mosaic[dj * t:(dj + 1) * t, di * t:(di + 1) * t] = \
-                        self._tile(key[0] + di, key[1] + dj)
-            self._mosaic_key = key
-        return self._mosaic
+        """The 2×2 block of tiles whose top-left tile is ``key`` (the last
+        :attr:`mosaics_kept` are kept; read it, never write it)."""
+        mosaic = self._mosaics.get(key)
+        if mosaic is not None:
+            self._mosaics.move_to_end(key)
+            return mosaic
+        if len(self._mosaics) >= self.mosaics_kept:
+            _, mosaic = self._mosaics.popitem(last=False)  # its buffer is reused
+        else:
+            mosaic = np.empty((2 * self.tile_px, 2 * self.tile_px, 3), np.uint8)
+        t = self.tile_px
+        for dj in (0, 1):
+            for di in (0, 1):
+                mosaic[dj * t:(dj + 1) * t, di * t:(di + 1) * t] = \
+                    self._tile(key[0] + di, key[1] + dj)
+        self._mosaics[key] = mosaic
+        return mosaic
 
     def _tile(self, ti: int, tj: int) -> np.ndarray:
         tile = self._tiles.get((ti, tj))
