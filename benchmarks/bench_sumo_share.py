@@ -77,6 +77,9 @@ EGO = "ego"
 _CTX = simmod._CMD_GET_VEHICLE_VARIABLE
 _LENGTH, _WIDTH, _TYPE = simmod._LENGTH, simmod._WIDTH, simmod._TYPE
 _CONSTANT = {_LENGTH, _WIDTH, _TYPE}  # a vehicle's, fixed for its life
+#: The context subscription as it was before lanesim read the constants once per
+#: vehicle (the "before" rows; lanesim's own is simmod._NEIGHBOUR_VARS).
+NINE_VARS = (*simmod._NEIGHBOUR_VARS, _LENGTH, _WIDTH, _TYPE)
 
 
 def ns() -> int:
@@ -237,7 +240,7 @@ class Replay:
     """One configuration of a replay: what is added on top of bare stepping."""
 
     context_m: float | None = None  # the ego's context subscription and its range
-    context_vars: tuple[int, ...] = tuple(simmod._NEIGHBOUR_VARS)
+    context_vars: tuple[int, ...] = NINE_VARS
     ego_vars: bool = False
     leader: bool = False
     lists: bool = False
@@ -365,7 +368,7 @@ class Replayer:
             if k < self.warmup:
                 continue
             out.append((us, vehicles, pending, api.step_ns / 1e3))
-            if cfg.read and cfg.context_vars == tuple(simmod._NEIGHBOUR_VARS) \
+            if cfg.read and cfg.context_vars == NINE_VARS \
                     and len(self.contexts) < 4000:
                 self.contexts.append((state.path, context))
         sim._api = sim._ego_id = None  # never let the stand-in close libsumo
@@ -412,7 +415,7 @@ class Replayer:
 
 def replay_configs(context_m: float, pending: int) -> dict[str, Replay]:
     full = dict(context_m=context_m, ego_vars=True, leader=True)
-    no_constants = tuple(x for x in simmod._NEIGHBOUR_VARS if x not in _CONSTANT)
+    no_constants = tuple(simmod._NEIGHBOUR_VARS)
     return {
         "a": Replay(),
         "b1": Replay(context_m=context_m),
@@ -497,17 +500,17 @@ def time_neighbours(kept: list[tuple[Path, dict]]) -> dict[str, float]:
             if tag != last:
                 cache, last = ConstantsCache(sources[tag]), tag
             yield cache
-    for c, c6, cache in zip(contexts, slim, caches(), strict=True):
-        ref = simmod._neighbours(c)
+    for tag, c, c6, cache in zip(tags, contexts, slim, caches(), strict=True):
+        ref = simmod._neighbours(c, sources[tag])
         if not same_table(ref, cache.build(c6)):
             raise AssertionError("the 6-variable Neighbours table differs from lanesim's")
     out = {}
     for name in ("lanesim", "6 vars + cache"):
         times = []
-        for c, c6, cache in zip(contexts, slim, caches(), strict=True):
+        for tag, c6, cache in zip(tags, slim, caches(), strict=True):
             if name == "lanesim":
                 t0 = ns()
-                simmod._neighbours(c)
+                simmod._neighbours(c6, sources[tag])
             else:
                 t0 = ns()
                 cache.build(c6)

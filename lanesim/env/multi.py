@@ -56,6 +56,8 @@ from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import Simulation, Snapshot
 from lanesim.sim.traffic import EGO_TYPE_ID, ego_route
 
+#: The warm-up of a group adds the time traffic this fast takes to fill the route.
+FILL_SPEED_MPS = 20.0
 #: Respawns keep this far from the route's end, beyond an episode's drive.
 ARRIVAL_MARGIN_M = 30.0
 #: Longest vehicle assumed between two fronts (a truck), the ego's own length, the
@@ -147,7 +149,12 @@ class ManyEgos:
         self.action_space = spaces.Discrete(len(Action))
         self._check_fits()
         # The whole road: the traffic window follows one ego.
-        self.sim_scenario = sc.replace(traffic={"window": {"behind_m": 0.0, "ahead_m": 0.0}})
+        # The whole road, warmed up until traffic fills it: the scenario's warm-up is
+        # meant for the stretch a single ego enters, and after 150 s highway3/dense's
+        # traffic reached ~3 km of its 6 (egos further on drove on an empty road).
+        self.sim_scenario = sc.replace(traffic={
+            "window": {"behind_m": 0.0, "ahead_m": 0.0},
+            "warmup_s": sc.traffic.warmup_s + self.route_length_m / FILL_SPEED_MPS})
         self._sim = Simulation(backend=backend)
         self._traffic = TrafficStart(self.sim_scenario, self.network, self.route, None)
         self._parked: set[str] = set()
@@ -207,10 +214,10 @@ class ManyEgos:
         return max(sc.spread_spacing_m, usable / (sc.egos.count - 1))
 
     def _episode_room_m(self) -> float:
-        """Road an ego should have ahead for a whole episode at top speed (half the route
-        at most): an episode that ends by arriving is cut short."""
+        """Road an ego should have ahead for a whole episode at top speed: an episode that
+        ends by arriving is cut short (and sees the thinner traffic near the end)."""
         sc = self.scenario
-        return min(sc.ego.max_speed_mps * sc.episode.duration_s, 0.5 * self.route_length_m)
+        return sc.ego.max_speed_mps * sc.episode.duration_s
 
     # -- episodes -----------------------------------------------------------------
 
@@ -269,8 +276,13 @@ class ManyEgos:
         sc = self.scenario
         lanes = self.network.edges[self.route[0]].lane_count
         entry = self._first_s()
-        if sc.egos.placement == "spread":
-            return [(entry + i * self.spacing_m, start_lane) for i in range(sc.egos.count)]
+        if sc.egos.placement == "spread":  # each ego its own lane, as a lone ego would
+            lanes_at = [self._lanes_at(entry + i * self.spacing_m)
+                        for i in range(sc.egos.count)]
+            return [(entry + i * self.spacing_m,
+                     int(self.rng.integers(0, len(lanes_at[i])))
+                     if sc.ego.start_lane == "random" else min(start_lane, len(lanes_at[i]) - 1))
+                    for i in range(sc.egos.count)]
         # together: one behind the other, ``gap_m`` apart, on lanes taken in turn
         return [(entry + i * sc.egos.gap_m, (start_lane + i) % lanes)
                 for i in range(sc.egos.count)]
@@ -359,16 +371,20 @@ class ManyEgos:
         return positions
 
     def _respawn_place(self, ego: str) -> Place | None:
+        """The free place furthest from the other egos (at least :attr:`keep_apart_m`),
+        among those with an episode's drive ahead first, then anywhere on the route."""
         others = self._ego_positions(ego)
         low = self._first_s() + ENTRY_CLEAR_M  # not where SUMO inserts new traffic
-        high = max(self.route_length_m - self._episode_room_m() - ARRIVAL_MARGIN_M, low + 1.0)
-        candidates = np.linspace(low, high, RESPAWN_CANDIDATES)
+        end = max(self.route_length_m - ARRIVAL_MARGIN_M - ENTRY_CLEAR_M, low + 1.0)
+        room_end = self.route_length_m - self._episode_room_m() - ARRIVAL_MARGIN_M
+        candidates = np.linspace(low, end, RESPAWN_CANDIDATES)
         distance = np.array([min((abs(c - o) for o in others), default=np.inf)
                              for c in candidates])
-        order = np.argsort(-distance, kind="stable")
+        order = sorted(range(len(candidates)),
+                       key=lambda k: (candidates[k] > room_end, -distance[k]))
         for k in order:
             if distance[k] < self.keep_apart_m:
-                break
+                continue
             lanes = self._lanes_at(float(candidates[k]))
             for lane in self.rng.permutation(lanes):
                 place = self._free_place_near(float(candidates[k]), int(lane), skip=ego,

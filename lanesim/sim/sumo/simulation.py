@@ -44,8 +44,11 @@ _TYPE, _ROAD_ID, _LANE_ID, _LANE_INDEX, _LANE_POSITION = 0x4F, 0x50, 0x51, 0x52,
 _DISTANCE, _LATERAL_LANE_POSITION, _LEADER = 0x84, 0xB8, 0x68
 _CMD_GET_VEHICLE_VARIABLE = 0xA4
 
-_NEIGHBOUR_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID,
-                   _LANE_POSITION, _TYPE]
+#: What the ego's context subscription asks of every neighbour each step. A vehicle's
+#: length, width and type never change: they are read once, when it first comes into
+#: range (:meth:`Simulation._shapes`), not every step (28 µs a decision,
+#: benchmarks/bench_sumo_share.py).
+_NEIGHBOUR_VARS = [_POSITION, _ANGLE, _SPEED, _LANE_INDEX, _ROAD_ID, _LANE_POSITION]
 _EGO_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID, _LANE_ID,
              _LANE_POSITION, _LATERAL_LANE_POSITION, _DISTANCE]
 
@@ -145,6 +148,7 @@ class Simulation:
         self._egos: list[str] = []
         self._context_range_m: dict[str, float] = {}
         self._departed: set[str] = set()
+        self._shape_cache: dict[str, tuple[float, float, str]] = {}
         self.config: SumoConfig | None = None
 
     # -- lifecycle -----------------------------------------------------------
@@ -156,6 +160,7 @@ class Simulation:
     def start(self, config: SumoConfig) -> None:
         """Start SUMO, or reload the running one with a new configuration."""
         self._ego_id, self._egos = None, []
+        self._shape_cache = {}  # vehicle ids may stand for other vehicles in a new run
         if self._api is not None:
             try:
                 self._guard(lambda: self._api.load(config.args()), "reloading SUMO")
@@ -469,7 +474,18 @@ class Simulation:
         )
         context = api.vehicle.getContextSubscriptionResults(ego_id) or {}
         context.pop(ego_id, None)
-        return Snapshot(time_s, ego, _neighbours(context), collisions, teleported, arrived)
+        return Snapshot(time_s, ego, _neighbours(context, self._shapes(context)), collisions,
+                        teleported, arrived)
+
+    def _shapes(self, context: dict) -> dict[str, tuple[float, float, str]]:
+        """(length, width, type) of every vehicle in ``context``, read by getters the
+        first time one is seen in this simulation and kept."""
+        shapes, api = self._shape_cache, self.api
+        for vid in context:
+            if vid not in shapes:
+                shapes[vid] = (float(api.vehicle.getLength(vid)),
+                               float(api.vehicle.getWidth(vid)), api.vehicle.getTypeID(vid))
+        return shapes
 
 
 def _connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
@@ -509,7 +525,7 @@ def _close_quietly(api) -> None:
         pass
 
 
-def _neighbours(context: dict) -> Neighbours:
+def _neighbours(context: dict, shapes: dict[str, tuple[float, float, str]]) -> Neighbours:
     if not context:
         return Neighbours.empty()
     ids = tuple(sorted(context))  # sorted: the same order on every run
@@ -517,10 +533,11 @@ def _neighbours(context: dict) -> Neighbours:
     for vid in ids:
         r = context[vid]
         x, y = r[_POSITION]
-        rows.append((x, y, r[_ANGLE], r[_SPEED], r[_LENGTH], r[_WIDTH], r[_LANE_POSITION],
+        length, width, type_id = shapes[vid]
+        rows.append((x, y, r[_ANGLE], r[_SPEED], length, width, r[_LANE_POSITION],
                      r[_LANE_INDEX]))
         road_ids.append(r[_ROAD_ID])
-        type_ids.append(r[_TYPE])
+        type_ids.append(type_id)
     table = np.array(rows, dtype=float).T.copy()  # one row per quantity
     return Neighbours(ids=ids, front_xy_m=np.ascontiguousarray(table[:2].T),
                       angle_deg=table[2],
