@@ -86,6 +86,7 @@ nav:
       - Lane detection: how-to/lane-detection.md
       - Batches on a Ray cluster: how-to/ray-cluster.md
       - TensorBoard: how-to/tensorboard.md
+      - Many egos in one SUMO: how-to/many-egos.md
   - Reference:
       - The environment: reference/env.md
       - Scenario keys: reference/scenario.md
@@ -115,4 +116,5 @@ nav:
       - The observation study: results/observation-study.md
       - Distributed training: results/distributed.md
       - Lane detection: results/lane-detection.md
+      - Many egos: results/many-egos.md
   - Reliability: reliability.md
