@@ -455,7 +455,7 @@ def instrument(env, timer: Timer) -> dict[str, int]:
     timer.wrap(sim, "advance_egos", "advance_egos")
     timer.wrap(sim, "snapshot", "snapshot")
     mosaic = {"renders": 0, "rebuilds": 0}
-    renderer = egos._image_renderer
+    renderer = egos.views.image_renderer
     if renderer is not None:
         timer.wrap(renderer, "render", "render")
         tiles = renderer.tiles
@@ -464,7 +464,7 @@ def instrument(env, timer: Timer) -> dict[str, int]:
 
         def counted(key, _original=count_original):
             mosaic["renders"] += 1
-            mosaic["rebuilds"] += key != tiles._mosaic_key
+            mosaic["rebuilds"] += key not in tiles._mosaics
             return _original(key)
 
         tiles.mosaic_at = counted

@@ -11,6 +11,7 @@ decision is :meth:`EgoEpisode.apply` (the action, before SUMO steps) then
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Any
@@ -23,9 +24,11 @@ from lanesim.core.scenario import Scenario
 from lanesim.env.actions import LANE_DIRECTION, Action, EgoDriver, action_mask, parse_action
 from lanesim.env.kpi import KpiTracker
 from lanesim.env.rewards import TERMS, DecisionOutcome, reward_terms
+from lanesim.observe.highway_types import RoadFrame, highway_parts
 from lanesim.observe.lanes.monitor import LaneMonitor
-from lanesim.observe.render import BirdsEyeRenderer
-from lanesim.observe.stacks import DecisionView
+from lanesim.observe.render import BirdsEyeRenderer, RenderOptions, gray, observation_renderer
+from lanesim.observe.sensor import RaySensor
+from lanesim.observe.stacks import DecisionView, build_parts
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.sumo import EgoState, Simulation, Snapshot, sumo_version
 
@@ -34,6 +37,50 @@ TERMINAL = frozenset({"collision", "arrived"})
 TRUNCATING = frozenset({"teleport", "error", "timeout"})
 #: A lateral offset above this (m) means the ego is between lanes.
 OFF_CENTRE_M = 0.05
+
+
+class EgoViews:
+    """What the egos of one scenario see through, made once and shared: the
+    full-resolution frame renderer, the observation image's renderer (drawn at its own
+    size), the ray sensor and the road frame; :meth:`parts` makes each ego's own
+    observation parts (their frame stacks are per ego)."""
+
+    def __init__(self, scenario: Scenario, network: RoadNetwork, route: tuple[str, ...],
+                 render_options: RenderOptions | None = None) -> None:
+        self.scenario = scenario
+        obs = scenario.observation
+        self.renderer = BirdsEyeRenderer(network, dataclasses.replace(
+            render_options or RenderOptions(), size_px=obs.render_size_px,
+            metres_per_pixel=obs.metres_per_pixel))
+        # The observation image is drawn at its own size; the full frame only when a
+        # video, render() or lane detection asks for it.
+        self.image_renderer = (observation_renderer(
+            network, self.renderer.options, obs.image_size_px, obs.image_across_m,
+            obs.image_along_m, obs.image_ahead_fraction) if obs.image else None)
+        self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
+                                network=network)
+        self.road_frame = RoadFrame(network, route)
+
+    def parts(self) -> list:
+        """A fresh set of the scenario's observation parts for one ego."""
+        sc = self.scenario
+        parts = build_parts(sc.observation, self.observation_image, self.sensor) + \
+            highway_parts(sc.observation, self.road_frame, sc.episode.decision_interval_s,
+                          sc.ego.speed_step_mps)
+        if not parts:
+            raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
+                               "set at least one of image, sensor, ego, kinematics, "
+                               "occupancy_grid, time_to_collision to true")
+        return parts
+
+    def observation_image(self, view: DecisionView) -> np.ndarray:
+        return gray(self.image_renderer.render(view.ego, view.snapshot.neighbours))
+
+    def share_with(self, egos: int) -> None:
+        """The renderers serve ``egos`` egos: one road mosaic kept per ego."""
+        for renderer in (self.renderer, self.image_renderer):
+            if renderer is not None:
+                renderer.tiles.mosaics_kept = egos + 1
 
 
 class EgoEpisode:

@@ -6,7 +6,6 @@ one SUMO see :mod:`lanesim.env.multi`).
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -18,13 +17,11 @@ from gymnasium import spaces
 from lanesim.core.errors import LanesimError
 from lanesim.core.scenario import Scenario, load_scenario
 from lanesim.env.actions import Action, EgoDriver
-from lanesim.env.ego import EgoEpisode
-from lanesim.observe.highway_types import RoadFrame, highway_parts
+from lanesim.env.ego import EgoEpisode, EgoViews
+from lanesim.observe.highway_types import RoadFrame
 from lanesim.observe.hud import HudState, draw_hud
 from lanesim.observe.lanes.monitor import LaneMonitor
-from lanesim.observe.render import BirdsEyeRenderer, RenderOptions, gray, observation_renderer
-from lanesim.observe.sensor import RaySensor
-from lanesim.observe.stacks import DecisionView, build_parts
+from lanesim.observe.render import BirdsEyeRenderer, RenderOptions
 from lanesim.sim.episode_start import TrafficStart
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.route import RouteCoordinates
@@ -163,20 +160,12 @@ class LanesimEnv(gym.Env):
         self.network = network_for(sc.network_file)
         self.route = ego_route(sc, self.network)
         obs = sc.observation
-        self.renderer = BirdsEyeRenderer(self.network, dataclasses.replace(
-            render_options or RenderOptions(), size_px=obs.render_size_px,
-            metres_per_pixel=obs.metres_per_pixel))
-        # The observation image is drawn at its own size; the full frame only when a
-        # video, render() or lane detection asks for it.
-        self._image_renderer = (observation_renderer(
-            self.network, self.renderer.options, obs.image_size_px, obs.image_across_m,
-            obs.image_along_m, obs.image_ahead_fraction) if obs.image else None)
+        self.views = EgoViews(sc, self.network, self.route, render_options)
+        self.renderer, self._image_renderer = self.views.renderer, self.views.image_renderer
         self.lane_monitor = (LaneMonitor(self.network, self.renderer) if obs.lane_detection
                              else None)
-        self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
-                                network=self.network)
-        self.road_frame = RoadFrame(self.network, self.route)
-        parts = self.make_parts()
+        self.sensor, self.road_frame = self.views.sensor, self.views.road_frame
+        parts = self.views.parts()
         self.observation_space = spaces.Dict({p.key: p.space() for p in parts})
         self.action_space = spaces.Discrete(len(Action))
         self._episode = EgoEpisode(EGO_ID, sc, self.network, self.route, self.ego_driver,
@@ -187,18 +176,6 @@ class LanesimEnv(gym.Env):
                                       sc.window, keep_out_m=obs.reach_m + 20.0)
                         if sc.window is not None else None)
         self._traffic = TrafficStart(sc, self.network, self.route, self._window)
-
-    def make_parts(self) -> list:
-        """A fresh set of the scenario's observation parts (each ego has its own stacks)."""
-        sc = self.scenario
-        parts = build_parts(sc.observation, self._observation_image, self.sensor) + \
-            highway_parts(sc.observation, self.road_frame, sc.episode.decision_interval_s,
-                          sc.ego.speed_step_mps)
-        if not parts:
-            raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
-                               "set at least one of image, sensor, ego, kinematics, "
-                               "occupancy_grid, time_to_collision to true")
-        return parts
 
     # -- episode -------------------------------------------------------------
 
@@ -250,9 +227,6 @@ class LanesimEnv(gym.Env):
         """
         self._episode.done = True
         return self._traffic.pool().warm(self._sim, seeds)
-
-    def _observation_image(self, view: DecisionView) -> np.ndarray:
-        return gray(self._image_renderer.render(view.ego, view.snapshot.neighbours))
 
     @property
     def _ego(self) -> EgoState | None:

@@ -28,7 +28,6 @@ ego count.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -38,7 +37,7 @@ from gymnasium import spaces
 from lanesim.core.errors import LanesimError
 from lanesim.core.scenario import WINDOW_MARGIN_M, Scenario, load_scenario
 from lanesim.env.actions import Action, EgoDriver
-from lanesim.env.ego import EgoEpisode
+from lanesim.env.ego import EgoEpisode, EgoViews
 from lanesim.env.lanesim_env import (
     EGO_DRIVERS,
     SUMO_SEED_RANGE,
@@ -46,11 +45,8 @@ from lanesim.env.lanesim_env import (
     network_for,
     video_frame,
 )
-from lanesim.observe.highway_types import RoadFrame, highway_parts
 from lanesim.observe.lanes.monitor import LaneMonitor
-from lanesim.observe.render import BirdsEyeRenderer, RenderOptions, gray, observation_renderer
-from lanesim.observe.sensor import RaySensor
-from lanesim.observe.stacks import DecisionView, build_parts
+from lanesim.observe.render import RenderOptions
 from lanesim.sim.episode_start import TrafficStart
 from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import Simulation, Snapshot
@@ -124,23 +120,15 @@ class ManyEgos:
         self.coords = RouteCoordinates(self.network, self.route)
         self.route_length_m = sum(self.network.edges[e].length_m for e in self.route)
         obs = sc.observation
-        self.renderer = BirdsEyeRenderer(self.network, dataclasses.replace(
-            render_options or RenderOptions(), size_px=obs.render_size_px,
-            metres_per_pixel=obs.metres_per_pixel))
-        self._image_renderer = (observation_renderer(
-            self.network, self.renderer.options, obs.image_size_px, obs.image_across_m,
-            obs.image_along_m, obs.image_ahead_fraction) if obs.image else None)
-        for renderer in (self.renderer, self._image_renderer):
-            if renderer is not None:  # one road mosaic per ego, not one rebuilt per render
-                renderer.tiles.mosaics_kept = sc.egos.count + 1
-        self.sensor = RaySensor(range_m=obs.sensor_range_m, road_edges=obs.sensor_road_edges,
-                                network=self.network)
-        self.road_frame = RoadFrame(self.network, self.route)
+        self.views = EgoViews(sc, self.network, self.route, render_options)
+        self.views.share_with(sc.egos.count)
+        self.renderer, self.sensor = self.views.renderer, self.views.sensor
+        self.road_frame = self.views.road_frame
         self.ids = ego_ids(sc.egos.count)
         widths = lane_widths(self.network)
         self.episodes = {
             ego: EgoEpisode(ego, sc, self.network, self.route, self.ego_driver,
-                            self._parts(), self.renderer, widths,
+                            self.views.parts(), self.renderer, widths,
                             LaneMonitor(self.network, self.renderer) if obs.lane_detection
                             else None)
             for ego in self.ids}
@@ -148,7 +136,6 @@ class ManyEgos:
         self.observation_space = spaces.Dict({p.key: p.space() for p in first.parts})
         self.action_space = spaces.Discrete(len(Action))
         self._check_fits()
-        # The whole road: the traffic window follows one ego.
         # The whole road, warmed up until traffic fills it: the scenario's warm-up is
         # meant for the stretch a single ego enters, and after 150 s highway3/dense's
         # traffic reached ~3 km of its 6 (egos further on drove on an empty road).
@@ -164,20 +151,6 @@ class ManyEgos:
         self.rng = np.random.default_rng()
 
     # -- set-up -----------------------------------------------------------------
-
-    def _parts(self) -> list:
-        sc = self.scenario
-        parts = build_parts(sc.observation, self._observation_image, self.sensor) + \
-            highway_parts(sc.observation, self.road_frame, sc.episode.decision_interval_s,
-                          sc.ego.speed_step_mps)
-        if not parts:
-            raise LanesimError(str(sc.source or sc.name), "[observation] enables no part",
-                               "set at least one of image, sensor, ego, kinematics, "
-                               "occupancy_grid, time_to_collision to true")
-        return parts
-
-    def _observation_image(self, view: DecisionView) -> np.ndarray:
-        return gray(self._image_renderer.render(view.ego, view.snapshot.neighbours))
 
     @property
     def keep_apart_m(self) -> float:
