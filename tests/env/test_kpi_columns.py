@@ -38,7 +38,8 @@ def test_every_reward_term_and_kpi_of_an_episode_is_a_filled_csv_column(tmp_path
         assert reader.fieldnames == COLUMNS
         (written,) = list(reader)
     # Every column of an episode that ran is filled; only the error message is empty.
-    assert [c for c in COLUMNS if written[c] == ""] == ["message"]
+    # min_ego_gap_m is a group's: empty when one ego drives
+    assert [c for c in COLUMNS if written[c] == ""] == ["min_ego_gap_m", "message"]
     assert set(row) == set(COLUMNS)
     for key, value in row.items():
         if isinstance(value, float) and math.isfinite(value):
