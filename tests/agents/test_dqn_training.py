@@ -265,10 +265,11 @@ def test_a_run_with_the_learner_thread_resumes_as_an_inline_one_does(tmp_path, t
 
 
 @pytest.mark.sumo
-def test_training_on_spread_egos_of_one_sumo_is_deterministic_per_seed(
-        tmp_path, tiny_scenario):
+@pytest.mark.parametrize("placement", ["spread", "together"])
+def test_training_on_egos_of_one_sumo_is_deterministic_per_seed(tmp_path, tiny_scenario,
+                                                                placement):
     cfg = dataclasses.replace(config(tiny_scenario, "sensor", steps=240), num_envs=3,
-                              vector_env="egos")
+                              vector_env="egos", placement=placement)
     weights = []
     for run in ("a", "b"):
         ckpt = train(cfg, tmp_path / run, quiet=True, log=lambda *_: None)

@@ -38,6 +38,11 @@ class DQNConfig:
                              "envs run: 'processes' (one env per worker process, "
                              "AsyncVectorEnv) or 'egos' (num_envs spread egos in one SUMO in "
                              "this process, lanesim.env.vector; the road must fit them)")
+    placement: str = option("spread", choices=("spread", "together"), doc="with vector_env "
+                            "'egos': 'spread' (independent episodes, for throughput) or "
+                            "'together' (one group in the same traffic: multi-agent "
+                            "training, one network shared by the egos, each ego's "
+                            "transitions in the one replay memory)")
     seed: int = option(0, min=0, doc="seeds torch, numpy, exploration and the environments")
     buffer_size: int = option(100_000, min="batch_size", doc="replay memory capacity in "
                               "transitions")

@@ -54,7 +54,8 @@ def make_vector_env(cfg: DQNConfig, num_envs: int,
     """``num_envs`` envs: spread egos of one SUMO (``vector_env = "egos"``), or in worker
     processes (by default when there are several)."""
     if cfg.vector_env == "egos":
-        return LanesimVectorEnv(num_envs, cfg.scenario, overrides=scenario_overrides(cfg))
+        return LanesimVectorEnv(num_envs, cfg.scenario, placement=cfg.placement,
+                                overrides=scenario_overrides(cfg))
     processes = num_envs > 1 if processes is None else processes
     fns = [make_env(cfg.scenario, scenario_overrides(cfg), worker=processes)
            for _ in range(num_envs)]
