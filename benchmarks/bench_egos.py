@@ -93,7 +93,8 @@ import numpy as np
 
 import lanesim
 from lanesim.core.atomic import atomic_path
-from lanesim.core.scenario import load_scenario, resolve_scenario_path
+from lanesim.core.bundled import resolve_scenario_path
+from lanesim.core.scenario import load_scenario
 from lanesim.sim import roads
 
 SCENARIO = "highway3/dense"

@@ -100,7 +100,7 @@ def main(options: argparse.Namespace) -> int:
         from lanesim.agents.dqn.train import train
     except ModuleNotFoundError as err:
         raise LanesimError("train", f"cannot import {err.name}", "install torch") from None
-    from lanesim.core.scenario import resolve_scenario_path
+    from lanesim.core.bundled import resolve_scenario_path
 
     if options.resume is None and options.out is None:
         raise LanesimError("train", "no output folder", "give --out DIR (or --resume DIR)")

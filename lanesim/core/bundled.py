@@ -1,4 +1,5 @@
-"""Where the bundled files live (:mod:`lanesim.data`), and finding a network by name.
+"""Where the bundled files live (:mod:`lanesim.data`), and finding a network or a
+scenario by name.
 
 :func:`bundled_net_path` maps a bundled road's name to its ``.net.xml`` (what a
 scenario's ``[network] name`` needs); :func:`resolve_net` also accepts a path or
@@ -66,3 +67,33 @@ def resolve_net(name_or_path: str | Path) -> Path:
             raise LanesimError(path, "no such file", "check the path")
         return path
     return bundled_net_path(str(name_or_path))
+
+
+def bundled_scenarios() -> list[str]:
+    """Names of every bundled scenario, e.g. ['highway3/dense', 'highway3/light', ...]."""
+    root = networks_root()
+    names = []
+    for road in sorted(p for p in root.iterdir() if p.is_dir()):
+        for file in sorted(road.iterdir()):
+            if file.name.endswith(".toml"):
+                names.append(f"{road.name}/{file.name.removesuffix('.toml')}")
+    return names
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> tuple[str, Path]:
+    """A bundled name ('highway3/dense') or a file path → (display name, file).
+
+    A file's display name — the ``scenario`` column of its rows — is its stem, however
+    the path is spelt, so ``run`` and ``batch`` label the same file alike.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix == ".toml" or path.exists():
+        return path.stem, path
+    parts = text.split("/")
+    if len(parts) == 2:
+        candidate = networks_root() / parts[0] / f"{parts[1]}.toml"
+        if candidate.is_file():
+            return text, candidate
+    raise LanesimError(text, "no such scenario",
+                       f"give a .toml file or one of: {', '.join(bundled_scenarios())}")

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lanesim.core import config
-from lanesim.core.bundled import bundled_net_path, networks_root
+from lanesim.core.bundled import bundled_net_path, resolve_scenario_path
 from lanesim.core.config import option
 from lanesim.core.errors import LanesimError
 
@@ -323,36 +323,6 @@ def table_only(table: dict) -> dict:
 
 def _base_dir(source: Path | None) -> Path:
     return source.parent if source is not None else Path.cwd()
-
-
-def bundled_scenarios() -> list[str]:
-    """Names of every bundled scenario, e.g. ['highway3/dense', 'highway3/light', ...]."""
-    root = networks_root()
-    names = []
-    for road in sorted(p for p in root.iterdir() if p.is_dir()):
-        for file in sorted(road.iterdir()):
-            if file.name.endswith(".toml"):
-                names.append(f"{road.name}/{file.name.removesuffix('.toml')}")
-    return names
-
-
-def resolve_scenario_path(name_or_path: str | Path) -> tuple[str, Path]:
-    """A bundled name ('highway3/dense') or a file path → (display name, file).
-
-    A file's display name — the ``scenario`` column of its rows — is its stem, however
-    the path is spelt, so ``run`` and ``batch`` label the same file alike.
-    """
-    text = str(name_or_path)
-    path = Path(text)
-    if path.suffix == ".toml" or path.exists():
-        return path.stem, path
-    parts = text.split("/")
-    if len(parts) == 2:
-        candidate = networks_root() / parts[0] / f"{parts[1]}.toml"
-        if candidate.is_file():
-            return text, candidate
-    raise LanesimError(text, "no such scenario",
-                       f"give a .toml file or one of: {', '.join(bundled_scenarios())}")
 
 
 def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Scenario:

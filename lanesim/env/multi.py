@@ -29,7 +29,6 @@ ego count.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from gymnasium import spaces
@@ -45,6 +44,7 @@ from lanesim.env.lanesim_env import (
     network_for,
     video_frame,
 )
+from lanesim.env.placement import FreePlaces, Place
 from lanesim.observe.lanes.monitor import LaneMonitor
 from lanesim.observe.render import RenderOptions
 from lanesim.sim.episode_start import TrafficStart
@@ -56,38 +56,13 @@ from lanesim.sim.traffic import EGO_TYPE_ID, ego_route
 FILL_SPEED_MPS = 20.0
 #: Respawns keep this far from the route's end, beyond an episode's drive.
 ARRIVAL_MARGIN_M = 30.0
-#: Longest vehicle assumed between two fronts (a truck), the ego's own length, the
-#: standstill gap kept to each, and the time gaps a placed ego keeps to its leader and
-#: leaves its follower; a follower faster than the ego also needs time to brake.
-LONGEST_M, EGO_LENGTH_M, STANDSTILL_M = 12.0, 5.0, 5.0
-HEADWAY_S, CLOSING_S = 0.5, 2.0
 #: Respawns keep this far past the ego's entry (where SUMO inserts new traffic).
 ENTRY_CLEAR_M = 200.0
-#: No ego is placed closer than this to either end of an edge.
-PLACE_MARGIN_M = 10.0
 #: Candidate places tried for a respawn, spread along the route.
 RESPAWN_CANDIDATES = 64
-#: A respawned ego starts at this share of its lane's speed limit (at most its top speed).
-RESPAWN_SPEED_SHARE = 0.8
-
-
 def ego_ids(count: int) -> list[str]:
     """The egos' names, ``ego_0 … ego_{count-1}`` (also their SUMO vehicle ids)."""
     return [f"ego_{i}" for i in range(count)]
-
-
-@dataclass
-class Place:
-    """Where an ego is put: a lane of a route edge, a position along it, a speed."""
-
-    edge_id: str
-    lane_index: int
-    pos_m: float
-    speed_mps: float
-
-    @property
-    def lane_id(self) -> str:
-        return f"{self.edge_id}_{self.lane_index}"
 
 
 class ManyEgos:
@@ -146,8 +121,8 @@ class ManyEgos:
         self._traffic = TrafficStart(self.sim_scenario, self.network, self.route, None)
         self._parked: set[str] = set()
         self._pending: set[str] = set()
-        #: Places given this step (SUMO's lane lists show them only after the next step).
-        self._claims: dict[str, Place] = {}
+        self.places = FreePlaces(self._sim, self.network, self.route, self.coords,
+                                 sc.ego.max_speed_mps)
         self.rng = np.random.default_rng()
 
     # -- set-up -----------------------------------------------------------------
@@ -209,12 +184,12 @@ class ManyEgos:
             start_lane = int(self.rng.integers(0, first.lane_count))
         else:
             start_lane = min(int(sc.ego.start_lane), first.lane_count - 1)
-        self._claims, self._pending, self._parked = {}, set(), set()
+        self.places.claims, self._pending, self._parked = {}, set(), set()
         starts = []
         for ego, (s, lane) in zip(self.ids, self._start_targets(start_lane), strict=True):
-            place = self._free_place_near(s, lane, skip=ego)
+            place = self.places.near(s, lane, skip=ego)
             for other in range(first.lane_count):  # none on its lane: the nearest on any
-                found = self._free_place_near(s, other, skip=ego) if other != lane else None
+                found = self.places.near(s, other, skip=ego) if other != lane else None
                 if found is not None and (place is None or abs(
                         self._s(found) - s) < abs(self._s(place) - s)):
                     place = found
@@ -222,10 +197,10 @@ class ManyEgos:
                 raise LanesimError("egos", f"no free place for {ego} near {s:,.0f} m along "
                                    "the route", "lower the traffic density or the ego "
                                    "count, or change egos.gap_m / egos.spacing_m")
-            self._claims[ego] = place
+            self.places.claims[ego] = place
             starts.append((ego, self._route_from(place.edge_id), place.lane_index, place.pos_m))
         snaps = self._sim.add_egos(starts, EGO_TYPE_ID, context_range_m=self._context_m)
-        self._claims = {}
+        self.places.claims = {}
         mode = self.ego_driver.control_mode(sc.ego.safety)
         for ego in self.ids:
             self._sim.set_control(mode, ego)
@@ -283,7 +258,7 @@ class ManyEgos:
                                "give an action for every live ego")
         sent = {ego: self.episodes[ego].apply(actions[ego], self._sim) for ego in live}
         snaps = self._sim.advance_egos(sc.steps_per_decision, tuple(live))
-        self._claims = {}
+        self.places.claims = {}
         results = {ego: self.episodes[ego].finish(snaps[ego], *sent[ego]) for ego in live}
         mode = self.ego_driver.control_mode(sc.ego.safety)
         for ego in sorted(self._pending):
@@ -317,7 +292,7 @@ class ManyEgos:
                                "use fewer egos or a longer road")
         self._sim.respawn_ego(ego, self._route_from(place.edge_id), EGO_TYPE_ID,
                               place.lane_index, place.pos_m)
-        self._claims[ego] = place
+        self.places.claims[ego] = place
         self._pending.add(ego)
         self._parked.discard(ego)
 
@@ -331,8 +306,8 @@ class ManyEgos:
         for other in self.ids:
             if other == skip:
                 continue
-            if other in self._claims:
-                claim = self._claims[other]
+            if other in self.places.claims:
+                claim = self.places.claims[other]
                 positions.append(self.coords.s(claim.edge_id, claim.pos_m))
                 continue
             state = self.episodes[other].ego
@@ -360,7 +335,7 @@ class ManyEgos:
                 continue
             lanes = self._lanes_at(float(candidates[k]))
             for lane in self.rng.permutation(lanes):
-                place = self._free_place_near(float(candidates[k]), int(lane), skip=ego,
+                place = self.places.near(float(candidates[k]), int(lane), skip=ego,
                                               search_m=100.0)
                 if place is not None and self.coords.s(place.edge_id, place.pos_m) < low:
                     place = None
@@ -381,52 +356,6 @@ class ManyEgos:
                 return edge_id, max(0.0, s - start)
         last = self.route[-1]
         return last, self.network.edges[last].length_m - 1.0
-
-    def _free_place_near(self, s: float, lane_index: int, skip: str,
-                         search_m: float = 400.0) -> Place | None:
-        """The free place on ``lane_index`` nearest to route position ``s`` (within
-        ``search_m``), and the speed to start at there (see :func:`gap_fits`); other egos
-        and places given this step count as vehicles. None if there is none."""
-        cap = min(self.scenario.ego.max_speed_mps, RESPAWN_SPEED_SHARE *
-                  max(self.network.edges[e].speed_mps for e in self.route))
-        best: tuple[float, Place] | None = None
-        for k, edge_id in enumerate(self.route):
-            start = self.coords.start_m[edge_id]
-            edge = self.network.edges[edge_id]
-            if start > s + search_m or start + edge.length_m < s - search_m:
-                continue
-            lane = min(lane_index, edge.lane_count - 1)
-            others = [(-np.inf, 0.0), *self._vehicles_around(k, lane, skip), (np.inf, 0.0)]
-            target = s - start
-            for (behind, v_behind), (ahead, v_ahead) in zip(others[:-1], others[1:],
-                                                             strict=True):
-                speed = min(cap, v_ahead) if np.isfinite(ahead) else cap
-                low, high = gap_fits(behind, v_behind, ahead, speed)
-                low, high = max(low, PLACE_MARGIN_M), min(high, edge.length_m - PLACE_MARGIN_M)
-                if low > high:
-                    continue
-                pos = min(max(target, low), high)
-                miss = abs(start + pos - s)
-                if miss <= search_m and (best is None or miss < best[0]):
-                    best = (miss, Place(edge_id, lane, float(pos), float(speed)))
-        return None if best is None else best[1]
-
-    def _vehicles_around(self, k: int, lane: int, skip: str) -> list[tuple[float, float]]:
-        """(front position, speed) of the vehicles on lane ``lane`` of route edge ``k`` and
-        of its neighbours on the route, in edge ``k``'s coordinates, front to back sorted."""
-        found = []
-        here = self.network.edges[self.route[k]]
-        for j in (k - 1, k, k + 1):
-            if not 0 <= j < len(self.route):
-                continue
-            edge = self.network.edges[self.route[j]]
-            offset = -edge.length_m if j < k else here.length_m if j > k else 0.0
-            lane_id = f"{edge.id}_{min(lane, edge.lane_count - 1)}"
-            found += [(p + offset, v) for vid, p, v in self._sim.lane_vehicles(lane_id)
-                      if vid != skip and vid not in self._claims]
-            found += [(c.pos_m + offset, c.speed_mps) for other, c in self._claims.items()
-                      if other != skip and c.lane_id == lane_id]
-        return sorted(found)
 
     def _lane_count(self, snap: Snapshot) -> int:
         if snap.ego is not None and snap.ego.road_id in self.network.edges:
@@ -472,16 +401,3 @@ class ManyEgos:
         self._traffic.close()
         for episode in self.episodes.values():
             episode.done = True
-
-
-def gap_fits(behind_m: float, behind_speed_mps: float, ahead_m: float,
-             speed_mps: float) -> tuple[float, float]:
-    """Where between a follower's front (``behind_m``) and a leader's front (``ahead_m``)
-    an ego going ``speed_mps`` (no faster than its leader) can be put: the interval
-    of front positions that keeps :data:`HEADWAY_S` plus the standstill gap to the
-    leader's rear, and leaves the follower the same plus :data:`CLOSING_S` per m/s it is
-    faster. Empty when low > high."""
-    low = (behind_m + EGO_LENGTH_M + STANDSTILL_M + HEADWAY_S * behind_speed_mps
-           + CLOSING_S * max(0.0, behind_speed_mps - speed_mps))
-    high = ahead_m - LONGEST_M - STANDSTILL_M - HEADWAY_S * speed_mps
-    return low, high

@@ -261,7 +261,8 @@ def resolve(path: Path | None, table: dict | None = None, *, scenarios: list[str
     written.
     """
     from lanesim.agents.registry import agent_overrides, ego_driver_for
-    from lanesim.core.scenario import load_scenario, resolve_scenario_path
+    from lanesim.core.bundled import resolve_scenario_path
+    from lanesim.core.scenario import load_scenario
 
     where = str(path) if path is not None else "batch spec"
     if table is None:

@@ -20,7 +20,7 @@ from lanesim.sim.sumo.types import Collision, EgoState, Neighbours, Snapshot
 #: Public names that live in a module with SUMO behind it, loaded when first used.
 _LAZY = {
     "BACKENDS": "simulation", "SecondSimulationWarning": "simulation",
-    "Simulation": "simulation", "SumoConfig": "simulation",
+    "Simulation": "simulation", "SumoConfig": "config",
     "libsumo_in_use": "simulation", "sumo_version": "simulation",
     "binary": "binaries", "netconvert": "binaries", "run_tool": "binaries",
 }

@@ -23,7 +23,6 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -31,6 +30,8 @@ import numpy as np
 
 from lanesim.core.errors import LanesimError, SumoError
 from lanesim.sim.sumo.binaries import binary
+from lanesim.sim.sumo.config import SumoConfig
+from lanesim.sim.sumo.traci_link import close_quietly, connect_traci
 from lanesim.sim.sumo.types import Collision, EgoState, Neighbours, Snapshot
 
 Backend = Literal["auto", "libsumo", "traci"]
@@ -84,42 +85,6 @@ def sumo_version() -> str:
     from importlib.metadata import version
 
     return version("eclipse-sumo")
-
-
-@dataclass(frozen=True)
-class SumoConfig:
-    """Every SUMO option lanesim sets; nothing is left to SUMO's defaults silently."""
-
-    net_file: Path
-    route_files: tuple[Path, ...]
-    seed: int
-    step_length_s: float = 0.1
-    lane_change_duration_s: float = 2.0
-    #: Non-positive disables teleports (SUMO's convention); teleports are counted anyway.
-    time_to_teleport_s: float = -1.0
-    collision_action: str = "warn"
-    begin_s: float = 0.0
-    #: A saved state (``Simulation.save_state``) to start from instead of ``begin_s``.
-    load_state: Path | None = None
-    extra_args: tuple[str, ...] = ()
-
-    def args(self) -> list[str]:
-        state = ["--load-state", str(self.load_state)] if self.load_state else []
-        return [*state,
-            "--net-file", str(self.net_file),
-            "--route-files", ",".join(str(p) for p in self.route_files),
-            "--seed", str(int(self.seed)),
-            "--step-length", f"{self.step_length_s:g}",
-            "--lanechange.duration", f"{self.lane_change_duration_s:g}",
-            "--time-to-teleport", f"{self.time_to_teleport_s:g}",
-            "--collision.action", self.collision_action,
-            "--collision.check-junctions", "true",
-            "--begin", f"{self.begin_s:g}",
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            *self.extra_args,
-        ]
 
 
 class Simulation:
@@ -182,7 +147,7 @@ class Simulation:
                 self._guard(lambda: libsumo.start([binary("sumo"), *config.args()]),
                             "starting SUMO")
             except SumoError:
-                _close_quietly(libsumo)  # a failed start can leave libsumo half-loaded
+                close_quietly(libsumo)  # a failed start can leave libsumo half-loaded
                 raise
             self._api = libsumo
         else:
@@ -190,7 +155,7 @@ class Simulation:
             cmd = [binary("sumo-gui" if self.gui else "sumo"), *config.args()]
             if self.gui:
                 cmd += ["--start", "true", "--quit-on-end", "true"]
-            self._api = self._guard(lambda: _connect_traci(cmd, label), "starting SUMO")
+            self._api = self._guard(lambda: connect_traci(cmd, label), "starting SUMO")
             self._traci_label = label
         self.config = config
 
@@ -215,7 +180,7 @@ class Simulation:
         self._ego_id, self._egos = None, []
         self.backend = self.requested_backend  # an "auto" restart chooses again
         if api is not None:
-            _close_quietly(api)
+            close_quietly(api)
 
     def __enter__(self) -> Simulation:
         return self
@@ -305,42 +270,19 @@ class Simulation:
         SUMO delays an insertion while the spot is occupied; waiting longer than
         ``max_wait_s`` is an error (the scenario is too dense at that spot).
         """
-        api = self.api
-        route_id = f"{ego_id}_route"
-        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding the ego route")
-        self._guard(
-            lambda: api.vehicle.add(ego_id, route_id, typeID=type_id, depart="now",
-                                    departLane=str(lane_index), departPos=f"{depart_pos_m:g}",
-                                    departSpeed="max"),
-            "adding the ego")
-        step_s = self.config.step_length_s if self.config else 0.1
-        for _ in range(int(max_wait_s / step_s) + 1):
-            self._guard(api.simulationStep, "stepping SUMO")
-            if ego_id in api.simulation.getDepartedIDList():
-                break
-        else:
-            raise SumoError("ego", f"SUMO could not insert the ego within {max_wait_s:g} s",
-                            "lower the traffic density or move the ego's depart position")
-        self._subscribe_ego(ego_id, context_range_m)
-        return self.snapshot([], False, False, ego_id)
+        snaps = self.add_egos([(ego_id, route_edges, lane_index, depart_pos_m)], type_id,
+                              context_range_m, max_wait_s)
+        return snaps[ego_id]
 
     def add_egos(self, egos: list[tuple[str, tuple[str, ...], int, float]], type_id: str,
                  context_range_m: float = 100.0,
                  max_wait_s: float = 120.0) -> dict[str, Snapshot]:
-        """Insert several egos ``(id, route edges, lane index, position on the route's
-        first edge)`` at once, step until SUMO has placed them all, subscribe each; their
+        """Insert egos ``(id, route edges, lane index, position on the route's first
+        edge)`` at once, step until SUMO has placed them all, subscribe each; their
         snapshots."""
         api = self.api
         for ego_id, route_edges, lane_index, depart_pos_m in egos:
-            route_id = f"{ego_id}_route{next(_labels)}"
-            self._guard(lambda r=route_id, e=route_edges: api.route.add(r, list(e)),
-                        "adding an ego route")
-            self._guard(
-                lambda ego_id=ego_id, r=route_id, lane=lane_index, pos=depart_pos_m:
-                api.vehicle.add(ego_id, r, typeID=type_id, depart="now",
-                                departLane=str(lane), departPos=f"{pos:g}",
-                                departSpeed="max"),
-                "adding an ego")
+            self._add_vehicle(ego_id, route_edges, type_id, lane_index, depart_pos_m)
         waiting = {ego_id for ego_id, *_ in egos}
         step_s = self.config.step_length_s if self.config else 0.1
         for _ in range(int(max_wait_s / step_s) + 1):
@@ -349,12 +291,28 @@ class Simulation:
             if not waiting:
                 break
         else:
-            raise SumoError("egos", f"SUMO could not insert {len(waiting)} of {len(egos)} "
-                            f"egos within {max_wait_s:g} s",
+            what = "the ego" if len(egos) == 1 else f"{len(waiting)} of {len(egos)} egos"
+            raise SumoError("ego" if len(egos) == 1 else "egos",
+                            f"SUMO could not insert {what} within {max_wait_s:g} s",
+                            "lower the traffic density or move the ego's depart position"
+                            if len(egos) == 1 else
                             "lower the traffic density, the ego count or egos.gap_m")
         for ego_id, *_ in egos:
             self._subscribe_ego(ego_id, context_range_m)
         return {ego_id: self.snapshot([], False, False, ego_id) for ego_id, *_ in egos}
+
+    def _add_vehicle(self, ego_id: str, route_edges: tuple[str, ...], type_id: str,
+                     lane_index: int, depart_pos_m: float) -> None:
+        """Ask SUMO to insert ``ego_id`` at the start of ``route_edges`` in the next step,
+        at the highest safe speed."""
+        api = self.api
+        route_id = f"{ego_id}_route{next(_labels)}"
+        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding an ego route")
+        self._guard(
+            lambda: api.vehicle.add(ego_id, route_id, typeID=type_id, depart="now",
+                                    departLane=str(lane_index), departPos=f"{depart_pos_m:g}",
+                                    departSpeed="max"),
+            "adding an ego")
 
     def _subscribe_ego(self, ego_id: str, context_range_m: float) -> None:
         api = self.api
@@ -378,15 +336,8 @@ class Simulation:
         old place in its lane's order when moved along the same lane, carries on a lane
         change in progress, and crashes libsumo when a vehicle is moved to another edge
         mid-change."""
-        api = self.api
         self.remove_ego(ego_id)
-        route_id = f"{ego_id}_route{next(_labels)}"
-        self._guard(lambda: api.route.add(route_id, list(route_edges)), "adding an ego route")
-        self._guard(
-            lambda: api.vehicle.add(ego_id, route_id, typeID=type_id, depart="now",
-                                    departLane=str(lane_index), departPos=f"{depart_pos_m:g}",
-                                    departSpeed="max"),
-            "respawning an ego")
+        self._add_vehicle(ego_id, route_edges, type_id, lane_index, depart_pos_m)
 
     def ego_departed(self, ego_id: str) -> bool:
         """Whether SUMO inserted ``ego_id`` in the last step."""
@@ -486,43 +437,6 @@ class Simulation:
                 shapes[vid] = (float(api.vehicle.getLength(vid)),
                                float(api.vehicle.getWidth(vid)), api.vehicle.getTypeID(vid))
         return shapes
-
-
-def _connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
-    """Start a SUMO process and connect to it.
-
-    traci.start polls the port once a second and prints each retry on stdout;
-    polling briefly and quietly here makes a TraCI start ~1 s faster.
-    """
-    import subprocess
-    import time
-
-    import traci
-    from sumolib.miscutils import getFreeSocketPort
-
-    port = getFreeSocketPort()
-    process = subprocess.Popen([*cmd, "--remote-port", str(port)],
-                               stdout=subprocess.DEVNULL)
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            return traci.connect(port, numRetries=0, proc=process, label=label)
-        except traci.TraCIException:  # SUMO exited (bad input): its message is on stderr
-            raise
-        except traci.FatalTraCIError:
-            if process.poll() is not None:
-                raise traci.TraCIException("SUMO exited before TraCI could connect") from None
-            if time.monotonic() > deadline:
-                process.kill()
-                raise
-            time.sleep(0.02)
-
-
-def _close_quietly(api) -> None:
-    try:
-        api.close()
-    except Exception:  # already gone (SUMO ended or crashed): nothing left to close
-        pass
 
 
 def _neighbours(context: dict, shapes: dict[str, tuple[float, float, str]]) -> Neighbours:

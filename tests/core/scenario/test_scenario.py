@@ -7,8 +7,9 @@ from pathlib import Path
 import pytest
 
 from lanesim.cli import main
+from lanesim.core.bundled import bundled_scenarios
 from lanesim.core.errors import LanesimError
-from lanesim.core.scenario import bundled_scenarios, load_scenario
+from lanesim.core.scenario import load_scenario
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.traffic import ego_route, write_route_file
 
