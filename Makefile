@@ -32,7 +32,8 @@ $(DOCS_STAMP): $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/lanesim demo
 
-test: $(STAMP)
+# The suite tests the docs site's hooks too, so it needs the docs tools.
+test: $(DOCS_STAMP)
 	$(PY) -m pytest
 
 # The unit tests: everything not marked `sumo` or `slow` (no simulation, no worker
