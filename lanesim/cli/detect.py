@@ -44,6 +44,10 @@ IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".p
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg"}
 SUMMARY_COLUMNS = ["accuracy", "fp_rate", "fn_rate", "accuracy_tusimple", "ego_lane_accuracy",
                    "offset_error_m", "median_ms"]
+#: Largest image or video frame detected (2**27, ~134 megapixels: a 108 MP phone photo
+#: fits). Decoding and the pipeline hold ~9 bytes a pixel, ~1.2 GB here; a 1.5 MB PNG
+#: of zeros may claim 40000 × 40000 pixels, so the header is read before decoding.
+MAX_IMAGE_PIXELS = 2**27
 
 
 def add_parser(sub) -> None:
@@ -57,7 +61,8 @@ def add_parser(sub) -> None:
                    help="decisions to score (scenario, default 100); at most this many video "
                         "frames (default all)")
     p.add_argument("--agent", default="sumo", help="who drives (scenario): sumo, keep_lane, ...")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="episode and augment seed")
+    p.add_argument("--seed", type=seed_number, default=0,
+                   help="episode and augment seed (episode k runs SUMO seed seed*1000+k)")
     p.add_argument("--augment", default="none",
                    help="scenario frames: none, worn, noise, light, shadows, occluded or all")
     p.add_argument("--tolerance-m", type=finite_float, default=0.5,
@@ -66,6 +71,16 @@ def add_parser(sub) -> None:
                    help="write every K-th frame's overlay (scenario)")
     p.add_argument("--roi", help="image/video: region of interest x1,y1,x2,y2,x3,y3[,...] px")
     p.set_defaults(func=main)
+
+
+def seed_number(text: str) -> int:
+    """A seed within the cap batch, warm, run and eval apply (SUMO's seed is 32-bit)."""
+    from lanesim.experiments.batch.spec import MAX_SEED
+
+    seed = non_negative_int(text)
+    if seed > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"{text!r}: seeds go up to {MAX_SEED}")
+    return seed
 
 
 def main(options: argparse.Namespace) -> int:
@@ -175,11 +190,70 @@ def _main_camera(options: argparse.Namespace, kind: str) -> int:
 def _read_image(path: Path) -> np.ndarray:
     import cv2
 
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    size = _header_size(path)
+    if size is not None:
+        _check_pixels(path, *size)
+    try:
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    except cv2.error as err:  # a format whose header we do not read: OpenCV's own limit
+        raise LanesimError(path, "not an image OpenCV can read: "
+                           f"{err.err or 'OpenCV refused it'}",
+                           f"give a PNG/JPEG image of at most {MAX_IMAGE_PIXELS} pixels") from None
     if image is None:
         raise LanesimError(path, "not an image OpenCV can read",
                            "give a PNG/JPEG image, a video, or a scenario")
     return image[:, :, ::-1].copy()  # RGB
+
+
+def _check_pixels(source: Path, width: int, height: int) -> None:
+    if width * height > MAX_IMAGE_PIXELS:
+        raise LanesimError(source, f"{width} × {height} pixels is too large to detect lanes in",
+                           f"at most {MAX_IMAGE_PIXELS} pixels, about "
+                           f"{MAX_IMAGE_PIXELS / 1e6:.0f} megapixels at ~9 bytes of memory "
+                           "each; scale it down first")
+
+
+def _header_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) from a PNG or JPEG file's header, without decoding its pixels;
+    None for another format (OpenCV's own pixel limit then applies)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(24)
+            if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+                return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+            if head[:2] == b"\xff\xd8":
+                f.seek(2)
+                return _jpeg_frame_size(f)
+    except OSError:
+        return None  # unreadable: imread says so
+    return None
+
+
+#: JPEG start-of-frame markers (C4, C8 and CC are other segments); they hold the size.
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def _jpeg_frame_size(f) -> tuple[int, int] | None:
+    """Walk a JPEG's segments up to its start of frame: (width, height), or None."""
+    while True:
+        if f.read(1) != b"\xff":
+            return None  # not at a marker (or the end): OpenCV will say what is wrong
+        marker = f.read(1)
+        while marker == b"\xff":  # fill bytes before a marker
+            marker = f.read(1)
+        if not marker or marker[0] == 0xDA:  # the end, or the image data before any frame
+            return None
+        if 0xD0 <= marker[0] <= 0xD8 or marker[0] == 0x01:  # markers without a length
+            continue
+        length = int.from_bytes(f.read(2), "big")
+        if marker[0] in _JPEG_SOF:
+            sof = f.read(5)
+            if len(sof) < 5:
+                return None
+            return int.from_bytes(sof[3:5], "big"), int.from_bytes(sof[1:3], "big")
+        if length < 2:
+            return None
+        f.seek(length - 2, 1)
 
 
 def _detect_image(source: Path, out: Path, roi) -> int:
@@ -226,6 +300,12 @@ def _detect_video(source: Path, out: Path, roi, max_frames: int | None, quiet: b
 
     with _native_stderr() as said:
         capture = cv2.VideoCapture(str(source))
+        # The stream's frame size is known before a frame is decoded.
+        size = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+                int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        if size[0] * size[1] > MAX_IMAGE_PIXELS:
+            capture.release()
+            _check_pixels(source, *size)
         ok, first = capture.read() if capture.isOpened() else (False, None)
     if not ok:
         capture.release()

@@ -96,16 +96,30 @@ def _shown(value: Any) -> str:
     return shown.repr(value)
 
 
+#: Largest TOML file read: a scenario or batch spec is a few kB (100,000 seeds listed one
+#: by one are under 1 MB); a bigger file is a mistake, and parsing it costs memory.
+MAX_TOML_BYTES = 16 * 2**20
+
+
 def read_toml(path: Path) -> dict:
     """Parse a TOML file; a syntax error names the file, line and column."""
     if not path.is_file():
         raise LanesimError(path, "no such file", "check the path")
+    size = path.stat().st_size
+    if size > MAX_TOML_BYTES:
+        raise LanesimError(path, f"{size} bytes is too big for a TOML config",
+                           f"a scenario or batch spec is at most {MAX_TOML_BYTES // 2**20} MiB")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as err:
         raise LanesimError(path, f"malformed TOML: {err}", "fix the TOML syntax") from None
     except UnicodeDecodeError:
         raise LanesimError(path, "not a text file", "a TOML file must be UTF-8 text") from None
+    except (RecursionError, MemoryError):
+        # tomllib parses nested arrays and inline tables recursively: thousands of
+        # levels exhaust Python's stack before any syntax error is found.
+        raise LanesimError(path, "malformed TOML: nested too deeply to parse",
+                           "a config nests arrays and tables a few levels deep") from None
 
 
 def _type_name(tp: Any) -> str:

@@ -35,6 +35,10 @@ IMAGE_EXTENT_M = (10.0, 1000.0)
 #: The road under the observation image is rasterised at its finer axis' scale: the
 #: image's longer side at that scale may span this many pixels (render_size_px's limit).
 IMAGE_FINE_SIDE_PX = 2048
+#: Most memory one occupancy-grid observation may take (float32 per cell and layer):
+#: 256 × 256 cells of all four layers. Replay memories and vector envs hold many
+#: observations, and every decision tests each cell against the nearby lanes.
+MAX_GRID_OBSERVATION_BYTES = 2**20
 
 
 @dataclass(frozen=True)
@@ -414,6 +418,37 @@ def _check_observation(obs: ObservationConfig, where: str) -> None:
     if len(steps) != 2 or min(steps) <= 0 or x1 - x0 < steps[0] or y1 - y0 < steps[1]:
         raise LanesimError(where, f"observation.grid_step_m = {list(steps)!r} is not allowed",
                            "give [x, y] cell sizes > 0 and no larger than the grid")
+    if obs.occupancy_grid:
+        _check_grid_memory(obs, where)
+
+
+def _check_grid_memory(obs: ObservationConfig, where: str) -> None:
+    """Refuse a grid whose observation would not fit MAX_GRID_OBSERVATION_BYTES (a tiny
+    step or a huge extent asks for gigabytes, or terabytes, per decision)."""
+    x0, x1, y0, y1 = obs.grid_size_m
+    # The cells as OccupancyGridObservation counts them; Python ints cannot overflow.
+    cells_x, cells_y = math.floor((x1 - x0) / obs.grid_step_m[0]), \
+        math.floor((y1 - y0) / obs.grid_step_m[1])
+    layers = len(obs.grid_features)
+    grid_bytes = cells_x * cells_y * layers * 4
+    if grid_bytes > MAX_GRID_OBSERVATION_BYTES:
+        most = MAX_GRID_OBSERVATION_BYTES // (4 * layers)
+        raise LanesimError(where, f"observation.grid_size_m = {list(obs.grid_size_m)!r} at "
+                           f"grid_step_m = {list(obs.grid_step_m)!r} is {cells_x} × {cells_y} "
+                           f"cells × {layers} layers ({_size(grid_bytes)} per observation)",
+                           f"one observation may take at most "
+                           f"{_size(MAX_GRID_OBSERVATION_BYTES)}, as replay memories and "
+                           f"vector envs hold many: at most {most} cells with {layers} "
+                           "grid_features; give a larger grid_step_m or a smaller grid_size_m")
+
+
+def _size(n_bytes: float) -> str:
+    """Bytes as 'N MiB' or with the next larger unit."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n_bytes < 1024 or unit == "PiB":
+            return f"{n_bytes:.0f} {unit}" if unit == "B" else f"{n_bytes:.3g} {unit}"
+        n_bytes /= 1024
+    raise AssertionError
 
 
 def _network_file(network: NetworkConfig, where: str, base_dir: Path) -> Path:
