@@ -18,8 +18,10 @@ configuration alike):
    ``gymnasium.make("lanesim/Highway-v0")`` (highway3's 6 km road, the 300/600 m
    traffic window, warm-state resets) as the reference. The vector env spreads the
    egos evenly over the road, leaving the last an episode's drive
-   (``ManyEgos.spacing_m``: the ``start spacing`` column); SUMO simulates the whole
-   road, so its cost per step is the road's, whatever K.
+   (``ManyEgos.spacing_m``: the ``start spacing`` column). SUMO keeps a traffic window
+   (highway3/dense's 300/600 m) around each ego, the rest of the road as ghosts; the
+   ``whole road`` rows run the same egos with no window (SUMO simulates every vehicle
+   of the road, its cost per step the road's whatever K), side by side.
 2. ``procs`` — 2 processes × K = 8 (each its own LanesimVectorEnv, run at the same
    time with multiprocessing, started together on a barrier): the sum of their
    decisions/s, next to 1 process × K = 8 run the same way.
@@ -205,9 +207,18 @@ def build_road(folder: Path, km: int) -> Path:
 # --------------------------------------------------------------------------- runs
 
 
-def make_vector(scenario: Path, k: int, obs: dict):
+#: The scaling table's series that simulates the whole road (no traffic window), beside
+#: the one with a window per ego.
+WHOLE_ROAD = "whole road (no window)"
+NO_WINDOW = {"window": {"behind_m": 0.0, "ahead_m": 0.0}}
+
+
+def make_vector(scenario: Path, k: int, obs: dict, whole_road: bool = False):
+    overrides = {"observation": obs} if obs else {}
+    if whole_road:
+        overrides["traffic"] = NO_WINDOW
     return gym.make_vec("lanesim/Highway-v0", num_envs=k, vectorization_mode="vector_entry_point",
-                        scenario=str(scenario), overrides={"observation": obs} if obs else None)
+                        scenario=str(scenario), overrides=overrides or None)
 
 
 def warm_vector(scenario: Path, seeds: list[int]) -> int:
@@ -249,8 +260,9 @@ def time_vector(env, steps: int, seed: int, on_ready=None) -> dict:
             "spacing_m": spacing, "t_start": start, "t_end": end}
 
 
-def run_vector(scenario: Path, k: int, obs: dict, steps: int, seed: int) -> dict:
-    env = make_vector(scenario, k, obs)
+def run_vector(scenario: Path, k: int, obs: dict, steps: int, seed: int,
+               whole_road: bool = False) -> dict:
+    env = make_vector(scenario, k, obs, whole_road)
     try:
         return time_vector(env, steps, seed)
     finally:
@@ -535,6 +547,7 @@ def scaling_table(args, roads_by_km: dict[int, Path]) -> dict:
     configs: list[tuple[str, str, int]] = []  # (series, obs, K)
     for obs in OBS:
         configs += [(f"{long_km()} km road", obs, k) for k in args.ks]
+    configs += [(f"{long_km()} km road, {WHOLE_ROAD}", "image+sensor", k) for k in args.ks]
     configs += [("fitted road", "image+sensor", k) for k in args.ks if k != max(KS)]
     runs: dict[tuple, list[dict]] = defaultdict(list)
     for rep in range(args.repeats):
@@ -542,7 +555,8 @@ def scaling_table(args, roads_by_km: dict[int, Path]) -> dict:
             runs["single", obs, 1].append(run_single(OBS[obs], args.steps, rep))
         for series, obs, k in configs:
             path = long_path if series != "fitted road" else roads_by_km[fitted_km(k)]
-            runs[series, obs, k].append(run_vector(path, k, OBS[obs], args.steps, rep))
+            runs[series, obs, k].append(run_vector(path, k, OBS[obs], args.steps, rep,
+                                                   whole_road=WHOLE_ROAD in series))
         print(f"  repeat {rep + 1}/{args.repeats} done ({uptime()})", flush=True)
     print(f"\n### 1. decisions/s, K spread egos in one process (median of {args.repeats}; "
           f"{args.steps} steps a run, 0.5 s each)\n")
@@ -563,7 +577,9 @@ def scaling_table(args, roads_by_km: dict[int, Path]) -> dict:
             series_rates[f"{series}|{obs}"].append(rate)
             km = fitted_km(k) if series == "fitted road" else long_km()
             spacing = median(r, "spacing_m")
-            env, road = "vector (`make_vec`)", f"{km} km"
+            env = ("vector (`make_vec`), whole road" if WHOLE_ROAD in series
+                   else "vector (`make_vec`), a window per ego")
+            road = f"{km} km"
             spacing_text = "–" if math.isnan(spacing) else f"{spacing:,.0f}"
             vehicles = f"{median(r, 'vehicles'):,.0f}"
         print(f"| {env} | {road} | {obs} | {k} | {spacing_text} | {rate:,.0f} | "

@@ -294,10 +294,13 @@ class Scenario:
     def spread_spacing_m(self) -> float:
         """The least route distance between neighbouring ``spread`` egos:
         ``egos.spacing_m``, or twice the observation reach plus a margin, so that no
-        ego's surroundings reach another's."""
+        ego's surroundings reach another's, and with a traffic window at least its
+        length, so that no two egos' windows overlap."""
         if self.egos.spacing_m > 0:
             return self.egos.spacing_m
-        return 2.0 * (self.observation.reach_m + WINDOW_MARGIN_M)
+        apart = 2.0 * (self.observation.reach_m + WINDOW_MARGIN_M)
+        window = self.window
+        return max(apart, window.behind_m + window.ahead_m) if window is not None else apart
 
     def replace(self, **sections) -> Scenario:
         """A copy with whole sections or section keys changed, re-validated."""

@@ -21,13 +21,19 @@ the same warmed-up traffic; SUMO restarts only on :meth:`ManyEgos.reset`. The
 PettingZoo env takes egos whose episode ended off the road (:meth:`ManyEgos.park`);
 the vector env respawns them.
 
-The whole road is simulated (``[traffic] window`` applies to the single-ego env), so
-SUMO's cost per ego is that of the road's length ÷ ``count``: choose the road for the
-ego count.
+With ``[traffic] window`` SUMO keeps only the vehicles in a window around each ego
+(:class:`~lanesim.sim.window.TrafficWindow`; overlapping windows are joined, so a
+``together`` group has one window around it): the others are ghosts that move on
+between the windows, and one that comes into a window is put back into SUMO there.
+SUMO's cost then follows the number of egos, not the road's length. A respawned ego's
+window is filled from the ghosts at once (none of the other egos sees it happen).
+Without a window the whole road is simulated, and SUMO's cost per ego is that of the
+road's length ÷ ``count``.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -51,6 +57,7 @@ from lanesim.sim.episode_start import TrafficStart
 from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import Simulation, Snapshot
 from lanesim.sim.traffic import EGO_TYPE_ID, ego_route
+from lanesim.sim.window import GHOST_GAP_M, GHOST_HEADWAY_S, TrafficWindow
 
 #: The warm-up of a group adds the time traffic this fast takes to fill the route.
 FILL_SPEED_MPS = 20.0
@@ -118,7 +125,11 @@ class ManyEgos:
             "window": {"behind_m": 0.0, "ahead_m": 0.0},
             "warmup_s": sc.traffic.warmup_s + self.route_length_m / FILL_SPEED_MPS})
         self._sim = Simulation(backend=backend)
-        self._traffic = TrafficStart(self.sim_scenario, self.network, self.route, None)
+        self.window = (TrafficWindow(self.network, self.coords, sc.window,
+                                     keep_out_m=obs.reach_m + 20.0, ghost_reach_m=math.inf)
+                       if sc.window is not None else None)
+        self._traffic = TrafficStart(self.sim_scenario, self.network, self.route, None,
+                                     eager_insert=self.window is not None)
         self._parked: set[str] = set()
         self._pending: set[str] = set()
         self.places = FreePlaces(self._sim, self.network, self.route, self.coords,
@@ -142,10 +153,13 @@ class ManyEgos:
         if sc.egos.placement != "spread" or sc.egos.count == 1:
             return
         needed = self._first_s() + sc.egos.count * sc.spread_spacing_m
+        window = sc.window
+        why = (" (a traffic window each)" if window is not None and sc.egos.spacing_m <= 0
+               and sc.spread_spacing_m == window.behind_m + window.ahead_m else "")
         if needed > self.route_length_m:
             raise LanesimError(
                 str(sc.source or sc.name),
-                f"{sc.egos.count} spread egos {sc.spread_spacing_m:g} m apart need a route "
+                f"{sc.egos.count} spread egos {sc.spread_spacing_m:g} m apart{why} need a route "
                 f"of {needed:,.0f} m, the route is {self.route_length_m:,.0f} m",
                 f"use fewer egos, a smaller egos.spacing_m, or a longer road (e.g. 'lanesim "
                 f"net new highway --length-m {int(needed + 1000)}')")
@@ -201,6 +215,9 @@ class ManyEgos:
             starts.append((ego, self._route_from(place.edge_id), place.lane_index, place.pos_m))
         snaps = self._sim.add_egos(starts, EGO_TYPE_ID, context_range_m=self._context_m)
         self.places.claims = {}
+        if self.window is not None:
+            self.window.start_many(self._sim, {ego: snaps[ego].ego for ego in self.ids},
+                                   self._sim.time_s)
         mode = self.ego_driver.control_mode(sc.ego.safety)
         for ego in self.ids:
             self._sim.set_control(mode, ego)
@@ -272,12 +289,18 @@ class ManyEgos:
                                                  self._lane_count(snap))
             info["respawned"] = True
             results[ego] = (obs, 0.0, False, False, info)
+        if self.window is not None:
+            on_road = {ego: self.episodes[ego].ego for ego in self.live
+                       if self.episodes[ego].ego is not None}
+            self.window.maintain_many(on_road, self._sim.time_s)
         return results
 
     def park(self, ego: str) -> None:
         """Take a done ego off the road for the rest of the simulation."""
         self._sim.remove_ego(ego)
         self._parked.add(ego)
+        if self.window is not None:
+            self.window.drop(ego)
 
     def respawn(self, ego: str) -> None:
         """Start a done ego's next episode: SUMO inserts it in the next step at the free
@@ -292,6 +315,10 @@ class ManyEgos:
                                "use fewer egos or a longer road")
         self._sim.respawn_ego(ego, self._route_from(place.edge_id), EGO_TYPE_ID,
                               place.lane_index, place.pos_m)
+        if self.window is not None:
+            speed = self.scenario.ego.max_speed_mps
+            self.window.open(ego, self._s(place), place.lane_index,
+                             GHOST_GAP_M + GHOST_HEADWAY_S * speed, self._sim.time_s)
         self.places.claims[ego] = place
         self._pending.add(ego)
         self._parked.discard(ego)

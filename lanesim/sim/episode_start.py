@@ -24,8 +24,12 @@ class TrafficStart:
     """
 
     def __init__(self, scenario: Scenario, network: RoadNetwork, route: tuple[str, ...],
-                 window: TrafficWindow | None) -> None:
+                 window: TrafficWindow | None, *, eager_insert: bool = False) -> None:
+        """``window``: the single ego's window, whose warm states hold only its start's
+        surroundings; ``eager_insert``: vehicles are put back into SUMO (a window that
+        warm states are not trimmed for, as many egos' windows)."""
         self.scenario, self.network, self.route, self.window = scenario, network, route, window
+        self.eager_insert = eager_insert or window is not None
         self._folder: Path | None = None
         self._route_file: Path | None = None
         self.warm_states: WarmStates | None = None
@@ -74,7 +78,7 @@ class TrafficStart:
             time_to_teleport_s=sc.episode.time_to_teleport_s, load_state=load_state,
             # The window puts vehicles back anywhere on an edge: one vehicle waiting
             # to enter at the edge's start must not hold up the others (SUMO's default).
-            extra_args=("--eager-insert", "true") if self.window is not None else ())
+            extra_args=("--eager-insert", "true") if self.eager_insert else ())
 
     def close(self) -> None:
         """Remove the route file's folder; the next episode writes it again."""

@@ -37,6 +37,7 @@ the window's edge would.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -130,7 +131,11 @@ class TrafficWindow:
     """Keeps SUMO's traffic to the window around the ego for one episode."""
 
     def __init__(self, network: RoadNetwork, coords: RouteCoordinates, config: WindowConfig,
-                 keep_out_m: float) -> None:
+                 keep_out_m: float, ghost_reach_m: float = GHOST_REACH_M) -> None:
+        """``ghost_reach_m``: ghosts further than this outside every window are dropped
+        (inf keeps every ghost until it leaves the network: with egos that respawn
+        anywhere on the road, a window can open anywhere)."""
+        self.ghost_reach_m = ghost_reach_m
         self.network = network
         self.coords = coords
         self.behind_m, self.ahead_m = config.behind_m, config.ahead_m
@@ -149,7 +154,7 @@ class TrafficWindow:
         (along its route) out of a warmed-up simulation that has no ego yet; return
         them as ghost rows: [edges of their route, position along it, speed, lane,
         speed factor, type]. :meth:`start` takes them back as ghosts."""
-        vehicles = BackgroundVehicles(sim, ego_id="")
+        vehicles = BackgroundVehicles(sim, ())
         rear = centre_s - self.behind_m - TRIM_MARGIN_M
         front = centre_s + self.ahead_m + TRIM_MARGIN_M
         rows = []
@@ -169,7 +174,13 @@ class TrafficWindow:
               ghosts: WarmGhosts | None = None) -> None:
         """A new episode: take everything outside the window out of SUMO; ``ghosts``
         are the vehicles a trimmed warm state left out (:meth:`trim`)."""
-        self._vehicles = BackgroundVehicles(sim, ego_id)
+        self.start_many(sim, {ego_id: ego}, time_s, ghosts)
+
+    def start_many(self, sim: Simulation, egos: dict[str, EgoState], time_s: float,
+                   ghosts: WarmGhosts | None = None) -> None:
+        """:meth:`start` for several egos: a window around each (where windows overlap,
+        their union), the vehicles outside every window ghosts."""
+        self._vehicles = BackgroundVehicles(sim, tuple(egos))
         self._ghosts = _Ghosts()
         if ghosts is not None and ghosts.rows:
             dt = time_s - ghosts.time_s
@@ -180,25 +191,36 @@ class TrafficWindow:
         self._pending: dict[str, tuple] = {}
         self._held: set[str] = set()  # vehicles following a ghost
         self._count = 0
-        self._last_s = time_s
+        self._last_s = self._ghosts_s = time_s
         self._next_s = time_s
-        self._ego_s = self.coords.s(ego.road_id, ego.lane_pos_m) or 0.0
-        self.inserted = self.refused = 0
-        self.maintain(ego, time_s)
+        self._ego_s = {ego_id: self.coords.s(ego.road_id, ego.lane_pos_m) or 0.0
+                       for ego_id, ego in egos.items()}
+        self.inserted = self.refused = self.displaced = 0
+        self.maintain_many(egos, time_s)
 
     def maintain(self, ego: EgoState, time_s: float) -> None:
         """Every ``MAINTAIN_EVERY_S`` of simulated time: move vehicles out of and into SUMO."""
         if time_s + 1e-9 < self._next_s:
             return
+        (ego_id,) = self._ego_s
+        self.maintain_many({ego_id: ego}, time_s)
+
+    def maintain_many(self, egos: dict[str, EgoState], time_s: float) -> None:
+        """:meth:`maintain` for the egos of :meth:`start_many` still on the road (an ego
+        left out is taken off: :meth:`drop`)."""
+        if time_s + 1e-9 < self._next_s:
+            return
         dt = time_s - self._last_s
-        ego_s = self.coords.s(ego.road_id, ego.lane_pos_m)
-        self._ego_s = ego_s if ego_s is not None else self._ego_s + ego.speed_mps * dt
-        rear, front = self._ego_s - self.behind_m, self._ego_s + self.ahead_m
+        for ego_id, ego in egos.items():
+            ego_s = self.coords.s(ego.road_id, ego.lane_pos_m)
+            self._ego_s[ego_id] = (ego_s if ego_s is not None
+                                   else self._ego_s[ego_id] + ego.speed_mps * dt)
+        rears, fronts = self._spans()
         self._last_s, self._next_s = time_s, time_s + MAINTAIN_EVERY_S
         vehicles, ghosts = self._vehicles, self._ghosts
         on_road = vehicles.ids()
         present = set(on_road)
-        ghosts.pos_m += ghosts.speed_mps * dt
+        self._advance_ghosts(time_s)
         leaving = []
         waiting = vehicles.waiting() if self._pending else set()
         # A vehicle put back last time is on the road, still waiting to enter, or
@@ -213,17 +235,19 @@ class TrafficWindow:
                 self.refused += 1
         self._pending.clear()
         near_front = []
-        lane_speeds: dict[int, list[float]] = {}  # the ego road's lanes in the window
+        # The ego road's lanes in each window: (window, lane) -> speeds
+        lane_speeds: dict[tuple[int, int], list[float]] = {}
         for vid, state in vehicles.states(on_road).items():
             s = self.coords.s(state.road_id, state.lane_pos_m)
             if s is None:
                 if not state.road_id.startswith(":"):  # a road the ego's traffic never meets
                     vehicles.remove(vid)
                 continue  # inside a junction: placed at the next look
-            if rear <= s <= front:
+            w = bisect.bisect_right(rears, s) - 1
+            if w >= 0 and s <= fronts[w]:
                 if state.road_id in self.coords.route_edges:
-                    lane_speeds.setdefault(state.lane_index, []).append(state.speed_mps)
-                if s > front - FRONT_HOLD_M:
+                    lane_speeds.setdefault((w, state.lane_index), []).append(state.speed_mps)
+                if s > fronts[w] - FRONT_HOLD_M:
                     near_front.append((vid, s, self._lane_key(state.road_id, state.lane_index),
                                        state.speed_mps))
                 elif vid in self._held:
@@ -239,18 +263,76 @@ class TrafficWindow:
             vehicles.remove(vid)
         ghosts.extend(leaving, {x[5]: vehicles.type_max_speed(x[5]) for x in leaving})
         s, edge, key = self._locate_ghosts()
-        self._relax_ghosts(key, {k: float(np.mean(v)) for k, v in lane_speeds.items()}, dt)
-        self._queue_ghosts(s, key)
+        nearest, _ = _nearest_span(s, rears, fronts)
+        self._relax_ghosts(key, nearest,
+                           {k: float(np.mean(v)) for k, v in lane_speeds.items()}, dt)
+        self._queue_ghosts(s, key)  # moves ghosts (and s) back behind the ghost ahead
         self._follow_ghosts(near_front, s, key)
+        _, distance = _nearest_span(s, rears, fronts)
         with np.errstate(invalid="ignore"):
-            reachable = (s >= rear - GHOST_REACH_M) & (s <= front + GHOST_REACH_M)
-            inside = (s >= rear) & (s <= front)
-        # A ghost inside but within view of the ego is dropped: in the whole road it
+            reachable = distance <= self.ghost_reach_m
+            inside = distance == 0.0
+        # A ghost inside but within view of an ego is dropped: in the whole road it
         # would be there already, so that is the lesser error (it hardly happens).
-        back = inside & (np.abs(s - self._ego_s) >= self.keep_out_m)
+        back = inside & self._out_of_view(s)
         for i in np.flatnonzero(back):
             self._put_back(ghosts.row(i), int(edge[i]))
         ghosts.keep(reachable & ~inside)
+
+    def _advance_ghosts(self, time_s: float) -> None:
+        """Move the ghosts on to where they are at ``time_s``."""
+        self._ghosts.pos_m += self._ghosts.speed_mps * (time_s - self._ghosts_s)
+        self._ghosts_s = time_s
+
+    def open(self, ego_id: str, centre_s: float, lane_index: int, half_gap_m: float,
+             time_s: float) -> None:
+        """A window for an ego about to enter at ``centre_s`` along the route (a respawn
+        in :class:`~lanesim.env.multi.ManyEgos`): the ghosts in it are put back now, in
+        view of the new ego too (its episode has not begun) but not of the others; a
+        ghost within ``half_gap_m`` of the ego's place on its lane is dropped."""
+        self._ego_s[ego_id] = centre_s
+        self._vehicles.add_ego(ego_id)
+        self._advance_ghosts(time_s)
+        rears, fronts = self._spans()
+        s, edge, key = self._locate_ghosts()
+        _, distance = _nearest_span(s, rears, fronts)
+        with np.errstate(invalid="ignore"):
+            mine = (s >= centre_s - self.behind_m) & (s <= centre_s + self.ahead_m)
+            clash = mine & (key == lane_index) & (np.abs(s - centre_s) < half_gap_m)
+        others = self._out_of_view(s, skip=ego_id)
+        for i in np.flatnonzero(mine & ~clash & others):
+            self._put_back(self._ghosts.row(i), int(edge[i]))
+        self.displaced += int(clash.sum())
+        with np.errstate(invalid="ignore"):
+            self._ghosts.keep((distance <= self.ghost_reach_m) & ~mine)
+
+    def drop(self, ego_id: str) -> None:
+        """Take an ego's window away (it left the road); its vehicles become ghosts at
+        the next upkeep."""
+        self._ego_s.pop(ego_id, None)
+        self._vehicles.remove_ego(ego_id)
+
+    def _spans(self) -> tuple[list[float], list[float]]:
+        """The windows' [rear, front] along the route, overlapping ones joined, in order."""
+        spans = sorted((s - self.behind_m, s + self.ahead_m) for s in self._ego_s.values())
+        rears: list[float] = []
+        fronts: list[float] = []
+        for rear, front in spans:
+            if fronts and rear <= fronts[-1]:
+                fronts[-1] = max(fronts[-1], front)
+            else:
+                rears.append(rear)
+                fronts.append(front)
+        return rears, fronts
+
+    def _out_of_view(self, s: np.ndarray, skip: str | None = None) -> np.ndarray:
+        """Which route positions are at least ``keep_out_m`` from every ego (but ``skip``)."""
+        ok = np.ones(len(s), bool)
+        for ego_id, ego_s in self._ego_s.items():
+            if ego_id != skip:
+                with np.errstate(invalid="ignore"):
+                    ok &= np.abs(s - ego_s) >= self.keep_out_m
+        return ok
 
     def _lane_key(self, road_id: str, lane_index: int) -> int:
         """One number per lane: the ego route's lanes by index, others per edge."""
@@ -305,15 +387,20 @@ class TrafficWindow:
                 vehicles.hold_speed(vid, None)
                 self._held.discard(vid)
 
-    def _relax_ghosts(self, key: np.ndarray, flow: dict[int, float], dt: float) -> None:
+    def _relax_ghosts(self, key: np.ndarray, window: np.ndarray,
+                      flow: dict[tuple[int, int], float], dt: float) -> None:
         """Ghosts on the ego road's lanes drift to the mean speed SUMO's vehicles
-        drive in their lane in the window (capped by their type's top speed);
-        ghosts elsewhere (an on-ramp, a lane no vehicle in the window is in) keep theirs."""
+        drive in their lane in the nearest window (``window``: its index per ghost;
+        capped by their type's top speed); ghosts elsewhere (an on-ramp, a lane no
+        vehicle in that window is in) keep theirs."""
         g = self._ghosts
-        by_lane = np.full(LANE_KEY_GROUP, np.nan)
-        by_lane[list(flow)] = list(flow.values())
-        on_road = key < LANE_KEY_GROUP
-        target = np.where(on_road, by_lane[np.where(on_road, key, 0)], np.nan)
+        windows = 1 + max((w for w, _ in flow), default=0)
+        by_lane = np.full((windows, LANE_KEY_GROUP), np.nan)
+        for (w, lane), speed in flow.items():
+            by_lane[w, lane] = speed
+        on_road = (key < LANE_KEY_GROUP) & (window < windows)
+        target = np.where(on_road, by_lane[np.where(on_road, window, 0),
+                                           np.where(on_road, key, 0)], np.nan)
         target = np.minimum(target, g.top_mps)
         ok = ~np.isnan(target)
         rate = min(1.0, dt / GHOST_RELAX_S)
@@ -375,6 +462,21 @@ class TrafficWindow:
                                            on_route, keys))
             self._route_index[edges] = index
         return index
+
+
+def _nearest_span(s: np.ndarray, rears: list[float],
+                  fronts: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """For each route position (NaN: none), the index of the nearest window and the
+    distance to it (0 inside; NaN for NaN; inf with no window)."""
+    if not rears:
+        return np.zeros(len(s), int), np.full(len(s), np.inf)
+    r, f = np.asarray(rears)[None, :], np.asarray(fronts)[None, :]
+    with np.errstate(invalid="ignore"):
+        gap = np.maximum(np.maximum(r - s[:, None], s[:, None] - f), 0.0)
+    if len(s) == 0:
+        return np.zeros(0, int), np.zeros(0)
+    nearest = np.argmin(np.nan_to_num(gap, nan=np.inf), axis=1)
+    return nearest, gap[np.arange(len(s)), nearest]
 
 
 def _runs(keys: np.ndarray) -> list[tuple[int, int]]:

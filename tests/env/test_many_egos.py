@@ -172,6 +172,65 @@ def test_spread_egos_never_see_each_other():
         venv.close()
 
 
+def route_positions(egos: ManyEgos) -> np.ndarray:
+    """Where SUMO's background vehicles are along the egos' route (NaN: off it)."""
+    api = egos._sim.api
+    s = [egos.coords.s(api.vehicle.getRoadID(v), api.vehicle.getLanePosition(v))
+         for v in api.vehicle.getIDList() if not v.startswith("ego_")]
+    return np.array([math.nan if x is None else x for x in s])
+
+
+def test_spread_egos_each_have_a_window_that_never_overlaps_another():
+    venv = LanesimVectorEnv(3, "highway3/dense", overrides=short(**SENSOR_ONLY))
+    egos, rng = venv.egos, np.random.default_rng(3)
+    window = egos.scenario.window
+    try:
+        venv.reset(seed=7)
+        assert egos.spacing_m >= window.behind_m + window.ahead_m
+        upkeeps = 0
+        for _ in range(60):
+            _, _, term, trunc, _ = venv.step(rng.integers(0, 5, size=3))
+            if egos.window._last_s != egos._sim.time_s or (term | trunc).any():
+                continue  # kept every 2 s; a respawn opens a window after the upkeep
+            upkeeps += 1
+            rears, fronts = egos.window._spans()
+            assert len(rears) == 3  # one window per ego, none joined to another
+            s = route_positions(egos)
+            s = s[~np.isnan(s)]
+            out = [x for x in s if not any(r <= x <= f for r, f in zip(
+                rears, fronts, strict=True))]
+            assert out == []
+            assert len(egos.window._ghosts) > len(s) / 2  # the rest of the road goes on
+    finally:
+        venv.close()
+    assert upkeeps >= 10
+
+
+def test_a_respawned_egos_window_is_filled_from_the_ghosts_at_once():
+    egos = ManyEgos("highway3/dense", count=2, placement="spread",
+                    overrides=short(**SENSOR_ONLY))
+    try:
+        egos.reset(seed=8)
+        for _ in range(8):
+            egos.step({e: int(Action.IDLE) for e in egos.live})
+        before = egos.window.inserted
+        egos.episodes["ego_1"].done = True
+        egos.respawn("ego_1")
+        place = egos.places.claims["ego_1"]
+        centre = egos.coords.s(place.edge_id, place.pos_m)
+        results = egos.step({"ego_0": int(Action.IDLE)})
+        assert results["ego_1"][4]["respawned"]
+        s = route_positions(egos)
+        around = np.sum(np.abs(s - centre) <= 300.0)
+        # highway3/dense: ~13 vehicles per km and lane on three lanes
+        assert around >= 8
+        assert egos.window.inserted > before  # some from the ghosts (some were in its old window)
+        other = egos.episodes["ego_0"].ego
+        assert abs(egos.coords.s(other.road_id, other.lane_pos_m) - centre) > 900.0
+    finally:
+        egos.close()
+
+
 def test_sb3_dqn_trains_on_the_vector_env_and_through_parameter_sharing():
     sb3 = pytest.importorskip("stable_baselines3", reason="the dev extra brings it")
     from lanesim.agents.sb3 import ManyEgoVecEnv, ParameterSharingVecEnv
@@ -193,8 +252,11 @@ def test_sb3_dqn_trains_on_the_vector_env_and_through_parameter_sharing():
 @pytest.mark.parametrize(("egos", "message"), [
     ({"count": 0}, "egos.count = 0 is out of range"),
     ({"placement": "apart"}, "egos.placement = 'apart' is not allowed"),
-    ({"count": 16, "placement": "spread"}, "16 spread egos 400 m apart need a route of "
-                                           "6,500 m, the route is 6,000 m"),
+    ({"count": 16, "placement": "spread"}, "16 spread egos 900 m apart (a traffic window "
+                                           "each) need a route of 14,500 m, the route is "
+                                           "6,000 m"),
+    ({"count": 16, "placement": "spread", "spacing_m": 400},
+     "16 spread egos 400 m apart need a route of 6,500 m, the route is 6,000 m"),
 ])
 def test_bad_egos_settings_are_one_line(egos, message):
     with pytest.raises(LanesimError) as err:

@@ -41,12 +41,15 @@ class VehicleDetails:
 
 
 class BackgroundVehicles:
-    """The background vehicles of one episode (the ego is never touched)."""
+    """The background vehicles of one episode (the egos are never touched).
 
-    def __init__(self, sim: Simulation, ego_id: str) -> None:
+    ``ego_ids``: the ego's id, or the ids of several egos in one SUMO.
+    """
+
+    def __init__(self, sim: Simulation, ego_ids: str | tuple[str, ...]) -> None:
         self._sim = sim
         self._api = sim.api
-        self._ego_id = ego_id
+        self._egos = {ego_ids} if isinstance(ego_ids, str) else set(ego_ids)
         self._subscribe = sim.backend == "traci"
         self._subscribed: set[str] = set()
         self._routes: dict[tuple[str, ...], str] = {}
@@ -54,7 +57,16 @@ class BackgroundVehicles:
 
     def ids(self) -> tuple[str, ...]:
         """Background vehicles on the road now (not those still waiting to enter)."""
-        return tuple(v for v in self._api.vehicle.getIDList() if v != self._ego_id)
+        egos = self._egos
+        return tuple(v for v in self._api.vehicle.getIDList() if v not in egos)
+
+    def add_ego(self, ego_id: str) -> None:
+        """Count ``ego_id`` among the egos from now on."""
+        self._egos.add(ego_id)
+
+    def remove_ego(self, ego_id: str) -> None:
+        """``ego_id`` is no ego any more (it left the road)."""
+        self._egos.discard(ego_id)
 
     def waiting(self) -> set[str]:
         """Vehicles SUMO was asked to insert that have not entered yet."""

@@ -248,9 +248,38 @@ def test_ghosts_drift_to_their_lanes_speed_in_the_window():
                    (0, 0.0, 20.0, 2, 1.0, "car"), (0, 0.0, 15.0, 0, 1.0, "car")],
                   {"car": 40.0, "truck": 22.0})
     key = np.array([0, 1, 2, 3 * LANE_KEY_GROUP])  # the last one is on another road
-    window._relax_ghosts(key, {0: 25.0, 1: 25.0}, dt=3.0)
+    window._relax_ghosts(key, np.zeros(4, int), {(0, 0): 25.0, (0, 1): 25.0}, dt=3.0)
     rate = 3.0 / GHOST_RELAX_S
     assert ghosts.speed_mps[0] == pytest.approx(10.0 + 15.0 * rate)  # towards lane 0's 25
     assert ghosts.speed_mps[1] == pytest.approx(30.0 - 8.0 * rate)  # its type's top: 22 m/s
     assert ghosts.speed_mps[2] == 20.0  # no vehicle in lane 2 of the window: unchanged
     assert ghosts.speed_mps[3] == 15.0  # off the ego's road: unchanged
+
+
+def test_with_several_windows_a_ghost_drifts_to_its_nearest_windows_lane_speed():
+    from lanesim.core.scenario import WindowConfig
+    from lanesim.sim.network import RoadNetwork
+    from lanesim.sim.route import RouteCoordinates
+    from lanesim.sim.traffic import ego_route
+    from lanesim.sim.window import GHOST_RELAX_S, TrafficWindow, _Ghosts, _nearest_span
+
+    sc = load_scenario("highway3/dense")
+    net = RoadNetwork(sc.network_file)
+    coords = RouteCoordinates(net, ego_route(sc, net))
+    window = TrafficWindow(net, coords, WindowConfig(300.0, 600.0), keep_out_m=120.0)
+    window._ego_s = {"ego_0": 1000.0, "ego_1": 1500.0, "ego_2": 4000.0}
+    rears, fronts = window._spans()
+    assert (rears, fronts) == ([700.0, 3700.0], [2100.0, 4600.0])  # the first two joined
+    s = np.array([650.0, 1000.0, 2200.0, 3000.0, 5000.0, np.nan])
+    nearest, distance = _nearest_span(s, rears, fronts)
+    assert list(nearest[:5]) == [0, 0, 0, 1, 1]
+    assert list(distance[:5]) == [50.0, 0.0, 100.0, 700.0, 400.0]
+    assert np.isnan(distance[5])
+    window._ghosts = ghosts = _Ghosts()
+    ghosts.extend([(0, 0.0, 10.0, 0, 1.0, "car"), (0, 0.0, 10.0, 0, 1.0, "car")],
+                  {"car": 40.0})
+    window._relax_ghosts(np.array([0, 0]), np.array([0, 1]), {(0, 0): 20.0, (1, 0): 30.0},
+                         dt=3.0)
+    rate = 3.0 / GHOST_RELAX_S
+    assert ghosts.speed_mps[0] == pytest.approx(10.0 + 10.0 * rate)
+    assert ghosts.speed_mps[1] == pytest.approx(10.0 + 20.0 * rate)
