@@ -7,6 +7,7 @@ one SUMO see :mod:`lanesim.env.multi`).
 from __future__ import annotations
 
 import time
+import weakref
 from functools import lru_cache
 from pathlib import Path
 
@@ -176,6 +177,9 @@ class LanesimEnv(gym.Env):
                                       sc.window, keep_out_m=obs.reach_m + 20.0)
                         if sc.window is not None else None)
         self._traffic = TrafficStart(sc, self.network, self.route, self._window)
+        # close() is the contract; an env dropped without it (or alive at exit) still
+        # ends its SUMO child and removes its route files (weakref.finalize, not __del__).
+        weakref.finalize(self, _release, self._sim, self._traffic)
 
     # -- episode -------------------------------------------------------------
 
@@ -266,9 +270,15 @@ class LanesimEnv(gym.Env):
         return self.video_frame()
 
     def close(self) -> None:
-        self._sim.close()
-        self._traffic.close()
+        _release(self._sim, self._traffic)
         self._episode.done = True
+
+
+def _release(sim: Simulation, traffic: TrafficStart) -> None:
+    """End SUMO (the TraCI process or libsumo's simulation) and remove the route files;
+    doing it again does nothing."""
+    sim.close()
+    traffic.close()
 
 
 def video_frame(episode: EgoEpisode, renderer: BirdsEyeRenderer, road_frame: RoadFrame

@@ -1,7 +1,28 @@
-"""Starting a SUMO process and connecting TraCI to it, and closing a connection that may
-already be gone (the TraCI backend of :class:`~lanesim.sim.sumo.simulation.Simulation`)."""
+"""Starting a SUMO process and connecting TraCI to it, and closing it the way SUMO expects
+(the TraCI backend of :class:`~lanesim.sim.sumo.simulation.Simulation`).
+
+SUMO ends quietly only when it is sent TraCI's close command; a socket that just
+goes away (an env never closed, a command cut short by Ctrl-C) makes it print
+``Error: tcpip::Socket::recvAndCheck @ recv: peer shutdown`` and ``Quitting (on
+error).``. So every connection this module opens is closed by :func:`close_quietly`:
+the close command when the connection is in step, else SUMO is killed before the
+socket closes; then the process is waited for, so no SUMO outlives its
+connection. Connections still open when the interpreter exits are closed the
+same way.
+"""
 
 from __future__ import annotations
+
+import atexit
+import os
+import subprocess
+
+#: How long SUMO may take to end after TraCI's close command before it is killed.
+CLOSE_TIMEOUT_S = 10.0
+
+#: Open connections: id(connection) → (connection, its SUMO process, the owning pid).
+_open: dict[int, tuple[object, subprocess.Popen, int]] = {}
+_exit_hook_registered = False
 
 
 def connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
@@ -10,19 +31,22 @@ def connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
     traci.start polls the port once a second and prints each retry on stdout;
     polling briefly and quietly here makes a TraCI start ~1 s faster.
     """
-    import subprocess
     import time
 
     import traci
     from sumolib.miscutils import getFreeSocketPort
 
+    global _exit_hook_registered
+    if not _exit_hook_registered:  # at the first connection, not at import
+        atexit.register(close_all)
+        _exit_hook_registered = True
     port = getFreeSocketPort()
     process = subprocess.Popen([*cmd, "--remote-port", str(port)],
                                stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            return traci.connect(port, numRetries=0, proc=process, label=label)
+            connection = traci.connect(port, numRetries=0, proc=process, label=label)
         except traci.TraCIException:  # SUMO exited (bad input): its message is on stderr
             raise
         except traci.FatalTraCIError:
@@ -30,12 +54,58 @@ def connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
                 raise traci.TraCIException("SUMO exited before TraCI could connect") from None
             if time.monotonic() > deadline:
                 process.kill()
+                process.wait()
                 raise
             time.sleep(0.02)
+            continue
+        _open[id(connection)] = (connection, process, os.getpid())
+        return connection
 
 
 def close_quietly(api) -> None:
+    """Close libsumo or a TraCI connection; one already closed, or gone, is left alone.
+
+    A TraCI connection gets the close command, and its SUMO is waited for; if the
+    command fails (the connection is out of step after an interrupted command),
+    SUMO is killed first, so that it has no broken socket to report.
+    """
+    entry = _open.get(id(api))
+    if entry is None:
+        if hasattr(api, "getLabel"):  # a TraCI connection closed before
+            return
+        try:
+            api.close()  # libsumo
+        except Exception:  # already gone (SUMO ended or crashed): nothing left to close
+            pass
+        return
+    connection, process, owner_pid = entry
+    if owner_pid != os.getpid():
+        # A forked copy of the process that opened it: closing would end the parent's SUMO.
+        return
+    del _open[id(api)]
     try:
-        api.close()
-    except Exception:  # already gone (SUMO ended or crashed): nothing left to close
-        pass
+        connection.close(wait=False)  # TraCI's close command; SUMO answers and ends
+    except Exception:
+        if process.poll() is None:
+            process.kill()
+        # traci 1.28 leaves the socket open when the command fails; closing it now (SUMO
+        # is gone) lets close() finish its bookkeeping without sending anything.
+        sock, connection._socket = connection._socket, None
+        if sock is not None:
+            sock.close()
+        try:
+            connection.close(wait=False)
+        except Exception:
+            pass
+    try:
+        process.wait(timeout=CLOSE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+def close_all() -> None:
+    """Close every TraCI connection this process opened (run at interpreter exit)."""
+    for connection, _, owner_pid in list(_open.values()):
+        if owner_pid == os.getpid():
+            close_quietly(connection)
