@@ -173,3 +173,18 @@ def test_a_toml_file_too_big_to_be_a_config_is_not_read(tmp_path, run_cli):
     with path.open("wb") as f:  # sparse: no disk used, and never read
         f.truncate(config.MAX_TOML_BYTES + 1)
     refused(run_cli("scenario", "show", path), str(path), "too big for a TOML config", "16 MiB")
+
+
+def test_a_video_whose_frames_exceed_the_cap_is_refused_before_reading(tmp_path, run_cli,
+                                                                       monkeypatch):
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (80, 60))
+    for _ in range(3):
+        writer.write(np.full((60, 80, 3), 90, np.uint8))
+    writer.release()
+    out = tmp_path / "out.mp4"
+    monkeypatch.setattr(detect, "MAX_IMAGE_PIXELS", 80 * 60 - 1)
+    refused(run_cli("detect", path, "--out", out), str(path), "80 × 60 pixels is too large")
+    assert not out.exists()
+    monkeypatch.setattr(detect, "MAX_IMAGE_PIXELS", 80 * 60)
+    assert run_cli("detect", path, "--out", out).status == 0 and out.is_file()
