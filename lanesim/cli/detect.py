@@ -193,15 +193,21 @@ def _read_image(path: Path) -> np.ndarray:
     size = _header_size(path)
     if size is not None:
         _check_pixels(path, *size)
-    try:
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    except cv2.error as err:  # a format whose header we do not read: OpenCV's own limit
-        raise LanesimError(path, "not an image OpenCV can read: "
-                           f"{err.err or 'OpenCV refused it'}",
-                           f"give a PNG/JPEG image of at most {MAX_IMAGE_PIXELS} pixels") from None
+    # libjpeg and libpng write their complaints ("Premature end of JPEG file") to fd 2.
+    refusal = []
+    with _native_stderr() as said:
+        try:
+            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        except cv2.error as err:  # a format whose header we do not read: OpenCV's limit
+            image, refusal = None, [err.err or "OpenCV refused it"]
+    reason = "; ".join(dict.fromkeys(refusal + said))
     if image is None:
-        raise LanesimError(path, "not an image OpenCV can read",
-                           "give a PNG/JPEG image, a video, or a scenario")
+        raise LanesimError(path, "not an image OpenCV can read"
+                           + (f": {reason}" if reason else ""),
+                           f"give a PNG/JPEG image of at most {MAX_IMAGE_PIXELS} pixels, "
+                           "a video, or a scenario")
+    for line in said:  # a readable image's warnings are still the user's to see
+        sys.stderr.write(line + "\n")
     return image[:, :, ::-1].copy()  # RGB
 
 

@@ -9,6 +9,8 @@ the limit, exit status 2, nothing written. The real CLI reads real files.
 from __future__ import annotations
 
 import struct
+import subprocess
+import sys
 import zlib
 from pathlib import Path
 
@@ -188,3 +190,16 @@ def test_a_video_whose_frames_exceed_the_cap_is_refused_before_reading(tmp_path,
     assert not out.exists()
     monkeypatch.setattr(detect, "MAX_IMAGE_PIXELS", 80 * 60)
     assert run_cli("detect", path, "--out", out).status == 0 and out.is_file()
+
+
+def test_a_truncated_jpeg_is_one_line_with_libjpegs_reason(tmp_path):
+    path = tmp_path / "cut.jpg"
+    path.write_bytes(b"\xff\xd8\xff\xe0\x00")
+    # A subprocess: libjpeg writes "Premature end of JPEG file" to descriptor 2 itself.
+    done = subprocess.run([sys.executable, "-m", "lanesim", "detect", str(path), "--out",
+                           str(tmp_path / "o.png")], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lanesim: error: "), lines
+    assert "not an image OpenCV can read: Premature end of JPEG file" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.jpg"]
