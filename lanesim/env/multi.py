@@ -276,6 +276,9 @@ class ManyEgos:
         sent = {ego: self.episodes[ego].apply(actions[ego], self._sim) for ego in live}
         snaps = self._sim.advance_egos(sc.steps_per_decision, tuple(live))
         self.places.claims = {}
+        if sc.observation.sensor:  # every ego's rays in one pass (read back per ego)
+            self.sensor.prefetch([(snaps[ego].ego, snaps[ego].neighbours) for ego in live
+                                  if snaps[ego].ego is not None])
         results = {ego: self.episodes[ego].finish(snaps[ego], *sent[ego]) for ego in live}
         mode = self.ego_driver.control_mode(sc.ego.safety)
         for ego in sorted(self._pending):

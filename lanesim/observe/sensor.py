@@ -65,6 +65,7 @@ class RaySensor:
         # hundred metres), so its 1e-5 m resolution is ample, and it is twice as fast.
         self._ray_dirs_t = np.stack([np.sin(ray_rad), np.cos(ray_rad)]).astype(np.float32)
         self._free = np.ones(self.rays, dtype=np.float32)
+        self._fetched: dict[tuple[int, int], tuple] = {}  # prefetch(): readings to come
         self._edge_a = self._edge_b = np.zeros((0, 2))
         self._cells: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
         # Cells a quarter of the range wide: candidates within range plus half a
@@ -82,6 +83,9 @@ class RaySensor:
 
         All zeros if the ego's centre lies inside another vehicle (a collision).
         """
+        fetched = self._fetched.pop((id(ego), id(neighbours)), None)
+        if fetched is not None and fetched[0] is ego and fetched[1] is neighbours:
+            return fetched[2]
         ox, oy = ego.centre_m
         heading = math.radians(ego.angle_deg)
         sin, cos = math.sin(heading), math.cos(heading)
@@ -107,7 +111,112 @@ class RaySensor:
             return self._free.copy()
         return self._cast(a, e)
 
-    def _cast(self, a: np.ndarray, e: np.ndarray) -> np.ndarray:
+    def prefetch(self, pairs: list[tuple[EgoState, Neighbours]]) -> None:
+        """Read for many egos at once (one SUMO with many egos): the next :meth:`read`
+        of each (ego, neighbours) pair, the very objects, returns its reading from here.
+
+        One vectorised pass over every ego's vehicles and one rays × segments cast for
+        all, instead of a few dozen small numpy calls per ego; the readings equal
+        :meth:`read`'s. Readings not taken are dropped at the next prefetch.
+        """
+        self._fetched = {}
+        if not pairs:
+            return
+        for (ego, nb), reading in zip(pairs, self._read_many(pairs), strict=True):
+            self._fetched[id(ego), id(nb)] = (ego, nb, reading)
+
+    def _read_many(self, pairs: list[tuple[EgoState, Neighbours]]) -> list[np.ndarray]:
+        egos = [ego for ego, _ in pairs]
+        ox = np.array([e.centre_m[0] for e in egos])
+        oy = np.array([e.centre_m[1] for e in egos])
+        heading = [math.radians(e.angle_deg) for e in egos]  # as read(): math, not numpy
+        sin = np.array([math.sin(h) for h in heading])
+        cos = np.array([math.cos(h) for h in heading])
+        counts = np.array([0 if nb is None else len(nb) for _, nb in pairs])
+        owner = np.repeat(np.arange(len(pairs)), counts)
+        segments: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in pairs]
+        inside = np.zeros(len(pairs), bool)
+        if owner.size:
+            present = [nb for _, nb in pairs if nb is not None and len(nb)]
+            cat = _concat_neighbours(present)
+            starts, edges, seg_owner, inside = self._faces_many(cat, owner, ox, oy, sin, cos,
+                                                                len(pairs))
+            bounds = np.searchsorted(seg_owner, np.arange(len(pairs) + 1))
+            for i in range(len(pairs)):
+                if bounds[i + 1] > bounds[i]:
+                    segments[i].append((starts[bounds[i]:bounds[i + 1]],
+                                        edges[bounds[i]:bounds[i + 1]]))
+        if self.road_edges:
+            for i, ego in enumerate(egos):
+                # the same scalar arithmetic as read(), for equal readings
+                x, y = ego.centre_m
+                rad = math.radians(ego.angle_deg)
+                si, co = math.sin(rad), math.cos(rad)
+                a, b = self._edge_candidates(x, y)
+                if len(a):
+                    a_ego = _to_ego(a, x, y, si, co)
+                    segments[i].append((a_ego, _to_ego(b, x, y, si, co) - a_ego))
+        out: list[np.ndarray | None] = [None] * len(pairs)
+        rows, cut = [], [0]
+        for i, parts in enumerate(segments):
+            if inside[i]:
+                out[i] = np.zeros(self.rays, dtype=np.float32)
+            elif not parts:
+                out[i] = self._free.copy()
+            else:
+                rows += parts
+                cut.append(cut[-1] + sum(len(p[0]) for p in parts))
+        if rows:
+            a = np.concatenate([p[0] for p in rows])
+            e = np.concatenate([p[1] for p in rows])
+            readings = self._cast(a, e, np.asarray(cut[:-1]))
+            k = 0
+            for i in range(len(pairs)):
+                if out[i] is None:
+                    out[i] = readings[k]
+                    k += 1
+        return out
+
+    def _faces_many(self, nb: dict, owner: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+                    sin: np.ndarray, cos: np.ndarray, egos: int):
+        """:meth:`_vehicle_faces` for the vehicles of many egos at once (``owner``: each
+        vehicle's ego); the faces sorted by ego, their egos, and which egos are inside
+        a vehicle."""
+        angle = np.radians(nb["angle_deg"])
+        v_sin, v_cos = np.sin(angle), np.cos(angle)
+        half_len = nb["length_m"] * 0.5
+        half_wid = nb["width_m"] * 0.5
+        front = nb["front_xy_m"]
+        rel_x = front[:, 0] - v_sin * half_len - ox[owner]
+        rel_y = front[:, 1] - v_cos * half_len - oy[owner]
+        along = -(rel_x * v_sin + rel_y * v_cos)
+        across = -(rel_x * v_cos - rel_y * v_sin)
+        hit = (np.abs(along) <= half_len) & (np.abs(across) <= half_wid)
+        inside = np.bincount(owner[hit], minlength=egos) > 0
+        n = len(angle)
+        seen = np.empty((n, 4), dtype=bool)
+        seen[:, 0] = along > half_len
+        seen[:, 1] = across > half_wid
+        seen[:, 2] = along < -half_len
+        seen[:, 3] = across < -half_wid
+        seen &= (np.hypot(rel_x, rel_y) <= self.range_m + half_len + half_wid)[:, None]
+        c, s = cos[owner], sin[owner]
+        centre = np.empty((n, 1, 2))
+        centre[:, 0, 0] = rel_x * c - rel_y * s
+        centre[:, 0, 1] = rel_x * s + rel_y * c
+        rel_sin = v_sin * c - v_cos * s
+        rel_cos = v_cos * c + v_sin * s
+        axes = np.empty((n, 2, 2))
+        axes[:, 0, 0], axes[:, 0, 1] = rel_sin * half_len, rel_cos * half_len
+        axes[:, 1, 0], axes[:, 1, 1] = rel_cos * half_wid, -rel_sin * half_wid
+        corners = centre + (_AHEAD_SIGNS * axes[:, None, 0, :]
+                            + _RIGHT_SIGNS * axes[:, None, 1, :])
+        starts = corners[seen]
+        ends = corners[:, _NEXT_CORNER][seen]
+        seg_owner = np.broadcast_to(owner[:, None], seen.shape)[seen]
+        return starts, ends - starts, seg_owner, inside
+
+    def _cast(self, a: np.ndarray, e: np.ndarray, groups: np.ndarray | None = None) -> np.ndarray:
         """Nearest hit per ray on segments a + t·e (t in [0, 1]) in the ego frame."""
         n = len(a)
         a, e = a.astype(np.float32), e.astype(np.float32)
@@ -128,7 +237,8 @@ class RaySensor:
             hit = np.abs(t - np.float32(0.5)) <= np.float32(0.5)
             hit &= lam >= 0
         np.putmask(lam, ~hit, np.float32(self.range_m))
-        dist = lam.min(axis=0)
+        # groups: where each ego's segments start (many egos at once): a row per ego
+        dist = lam.min(axis=0) if groups is None else np.minimum.reduceat(lam, groups, axis=0)
         return np.minimum(dist * np.float32(1.0 / self.range_m), np.float32(1.0))
 
     def _vehicle_faces(self, nb: Neighbours, ox: float, oy: float, sin: float,
@@ -186,6 +296,17 @@ class RaySensor:
         if len(self._cells) > _MAX_CACHED_CELLS:
             self._cells.popitem(last=False)
         return found
+
+
+def _concat_neighbours(groups: list[Neighbours]) -> dict[str, np.ndarray]:
+    """The arrays :meth:`RaySensor._faces_many` needs, of several egos' neighbours."""
+    return {
+        "angle_deg": np.concatenate([np.asarray(g.angle_deg, dtype=float) for g in groups]),
+        "length_m": np.concatenate([np.asarray(g.length_m, dtype=float) for g in groups]),
+        "width_m": np.concatenate([np.asarray(g.width_m, dtype=float) for g in groups]),
+        "front_xy_m": np.concatenate([np.asarray(g.front_xy_m, dtype=float).reshape(-1, 2)
+                                      for g in groups]),
+    }
 
 
 def _rotate(xy: np.ndarray, sin: float, cos: float) -> np.ndarray:

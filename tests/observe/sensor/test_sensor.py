@@ -126,3 +126,28 @@ def test_road_edges_after_moving_far(straight):
 def test_road_edges_need_a_network():
     with pytest.raises(LanesimError, match="network"):
         RaySensor(road_edges=True)
+
+
+def test_many_egos_read_at_once_equal_one_by_one(straight):
+    """prefetch() (one SUMO, many egos): the readings of read(), bit for bit, for egos
+    with vehicles around, nothing around, inside a vehicle and on the road's edges."""
+    rng = np.random.default_rng(7)
+    lane_y = straight.edges["e"].lanes[1].shape[0, 1]
+    pairs = []
+    for k in range(6):
+        ego = ego_at((300.0 + 200.0 * k, lane_y + rng.uniform(-1, 1)), 90.0 + rng.uniform(-5, 5))
+        around = [(relative(ego, rng.uniform(-60, 60), rng.uniform(-8, 8)),
+                   90.0 + rng.uniform(-10, 10), CAR_LEN, CAR_WID) for _ in range(k * 2)]
+        pairs.append((ego, vehicles(*around) if around else None))
+    inside = ego_at((1800.0, lane_y), 90.0)
+    pairs.append((inside, vehicles(((1800.5, lane_y), 90.0, CAR_LEN, CAR_WID))))
+    for edges in (False, True):
+        one_by_one = RaySensor(road_edges=edges, network=straight)
+        at_once = RaySensor(road_edges=edges, network=straight)
+        expected = [one_by_one.read(ego, nb) for ego, nb in pairs]
+        at_once.prefetch(pairs)
+        got = [at_once.read(ego, nb) for ego, nb in pairs]
+        assert not at_once._fetched  # each reading taken once
+        for e, g in zip(expected, got, strict=True):
+            assert np.array_equal(e, g)
+        assert (got[-1] == 0.0).all() and (got[0] == 1.0).all() != edges
