@@ -5,8 +5,12 @@ finishes), ``summary.csv``, PNG plots and ``manifest.json``, and prints the
 summary; with a baseline agent (the spec's ``baseline`` or ``--baseline``)
 also ``paired.csv`` and the paired comparison with it. Rerunning the same
 spec into the same folder resumes it; a different spec is refused unless
-``--force``. Episodes that fail twice are recorded with ``reason=error``, the
-batch goes on, and the exit status is 1.
+``--force``, and so is a folder whose rows were read from a scenario, network
+or checkpoint file that has changed since (each file's sha256 is in the
+manifest and is checked again before every episode: a file changed mid-run
+stops the batch, the rows so far kept). Episodes that fail twice (one past its
+time limit: once) are recorded with ``reason=error``, the batch goes on, and
+the exit status is 1.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from lanesim.cli.common import finite_float, positive_int
+from lanesim.cli.common import episode_timeout, positive_int
 from lanesim.core.tables import format_table
 
 
@@ -64,7 +68,7 @@ def add_parser(sub) -> None:
     p.add_argument("--baseline", metavar="AGENT",
                    help="override the spec's baseline: the agent the others are compared "
                    "with on the same seeds (paired.csv)")
-    p.add_argument("--episode-timeout", type=finite_float, metavar="S",
+    p.add_argument("--episode-timeout", type=episode_timeout, metavar="S",
                    help="kill an episode running longer than S seconds and record it as an "
                    "error (default: the spec's, else max(120, 20 × simulated seconds))")
     p.set_defaults(func=main)
@@ -115,9 +119,12 @@ def finish(result) -> int:
     print(f"report: {result.out} ({names}, episodes.csv, manifest.json)")
     if not result.failures:
         return 0
-    n = len(result.failures)
-    sys.stderr.write(f"lanesim: {n} episode{'s' if n > 1 else ''} failed {MAX_ATTEMPTS} "
-                     f"times (rows with reason=error; tracebacks in "
+    retried = sum(f.attempts >= MAX_ATTEMPTS for f in result.failures)
+    once = len(result.failures) - retried
+    said = [f"{n} episode{'s' if n > 1 else ''} {how}" for n, how in (
+        (retried, f"failed {MAX_ATTEMPTS} times"),
+        (once, f"failed once and {'were' if once > 1 else 'was'} not retried")) if n]
+    sys.stderr.write(f"lanesim: {', '.join(said)} (rows with reason=error; details in "
                      f"{result.out / ERRORS_LOG}):\n")
     for failure in result.failures:
         sys.stderr.write(f"  {failure.line()}\n")

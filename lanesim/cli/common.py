@@ -28,6 +28,27 @@ def non_negative_int(text: str) -> int:
     return _whole_number(text, 0, "must not be negative")
 
 
+def seed_number(text: str) -> int:
+    """A seed within the cap ``batch``, ``warm``, ``run`` and ``eval`` share (SUMO's seed
+    is 32-bit, and seed ``s`` owns SUMO seeds ``s·1000 …``)."""
+    from lanesim.experiments.batch.spec import MAX_SEED
+
+    seed = non_negative_int(text)
+    if seed > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"{text!r}: seeds go up to {MAX_SEED}")
+    return seed
+
+
+def episode_timeout(text: str) -> float:
+    """Seconds an episode may run, 0 (the default limit) up to the spec's cap."""
+    from lanesim.experiments.batch.spec import MAX_EPISODE_TIMEOUT_S
+
+    value = finite_float(text)
+    if not 0 <= value <= MAX_EPISODE_TIMEOUT_S:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not between 0 (the default limit) and {MAX_EPISODE_TIMEOUT_S:g} s "
+            "(ten days)")
+    return value
 
 
 def finite_float(text: str) -> float:

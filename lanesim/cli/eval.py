@@ -11,7 +11,7 @@ from pathlib import Path
 
 from lanesim.agents.registry import agent_forms
 from lanesim.cli import run
-from lanesim.cli.common import non_negative_int, positive_int
+from lanesim.cli.common import positive_int, seed_number
 
 
 def add_parser(sub) -> None:
@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--agent", default="dqn", help=f"one of {agent_forms()} (dqn alone: the "
                    "bundled model)")
     p.add_argument("--episodes", type=positive_int, default=5, help="episodes to drive")
-    p.add_argument("--seed", type=non_negative_int, default=100,
+    p.add_argument("--seed", type=seed_number, default=100,
                    help="first seed (held out from training's seeds)")
     p.add_argument("--out", type=Path, default=Path("runs/eval"),
                    help="folder for episodes.csv and videos")

@@ -31,8 +31,8 @@ def main(options: argparse.Namespace) -> int:
     from lanesim.experiments.episode_log import EpisodeLog
     from lanesim.experiments.report import build_report
 
-    keys = [row_key(r) for r in EpisodeLog(options.folder / "episodes.csv").rows()
-            if r.get("episode", "").isdigit() and r.get("seed", "").isdigit()]
+    # Every row is checked as it is read: a short or malformed one is refused at its line.
+    keys = [row_key(r) for r in EpisodeLog(options.folder / "episodes.csv").rows()]
     repeated = len(keys) - len(set(keys))
     if repeated:
         sys.stderr.write(f"lanesim: warning: {options.folder / 'episodes.csv'} has {repeated} "

@@ -2,6 +2,11 @@
 
 Appends one KPI row per episode to ``OUT/episodes.csv``, prints a short table,
 and with ``--video`` writes the first episode's frames as ``OUT/episode0.mp4``.
+Episodes whose rows are already in the folder are skipped, as a batch resumes;
+the folder is locked while a run writes into it, and its ``manifest.json``
+records the settings and the sha256 of the scenario, network and checkpoint
+files the rows came from: a rerun with other settings or a changed file is
+refused (use a new ``--out``), and a file that changes mid-run stops it.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lanesim.agents.registry import agent_forms
-from lanesim.cli.common import display_problem, non_negative_int, positive_int
+from lanesim.cli.common import display_problem, positive_int, seed_number
 from lanesim.core.errors import LanesimError
 from lanesim.core.tables import format_table
 
@@ -27,7 +32,7 @@ def add_parser(sub) -> None:
     p.add_argument("--agent", default="sumo", help=f"one of {agent_forms()} (dqn alone: the "
                    "bundled model)")
     p.add_argument("--episodes", type=positive_int, default=1, help="episodes to drive")
-    p.add_argument("--seed", type=non_negative_int, default=0,
+    p.add_argument("--seed", type=seed_number, default=0,
                    help="first seed; episode k of seed s runs SUMO seed s*1000+k")
     p.add_argument("--out", type=Path, default=Path("runs/run"),
                    help="folder for episodes.csv (rows already there are skipped) and videos")
@@ -43,11 +48,8 @@ def add_parser(sub) -> None:
 
 
 def main(options: argparse.Namespace) -> int:
-    from lanesim.agents.registry import agent_overrides, ego_driver_for, make_agent
-    from lanesim.core.atomic import check_output_folder, make_output_folder
-    from lanesim.env.episode import make_env, run_episodes
-    from lanesim.experiments.episode_log import EpisodeLog
-    from lanesim.observe.video import write_video
+    from lanesim.core.atomic import check_output_folder
+    from lanesim.experiments.batch.folder import locked_folder
 
     backend = options.backend or "auto"
     if options.gui:
@@ -60,40 +62,77 @@ def main(options: argparse.Namespace) -> int:
     if options.episodes > 1000:
         raise LanesimError("--episodes", "at most 1000 episodes per seed", "use more seeds")
     check_output_folder(options.out)
+    command = getattr(options, "command", None) or "run"
+    # Held from the first look at the folder's rows to the last row: a second run or a
+    # batch into the same folder stops with one line instead of adding the same episodes.
+    # A run that fails before its first row leaves no folder it made.
+    with locked_folder(options.out, command):
+        rows, log_path = _run_locked(options, backend, command)
+    if rows:
+        print(format_table(rows, TABLE_COLUMNS))
+    print(f"episodes: {log_path}")
+    return 0
+
+
+def _run_locked(options: argparse.Namespace, backend: str, command: str) -> tuple[list, Path]:
+    from lanesim.agents.registry import agent_overrides, ego_driver_for, make_agent
+    from lanesim.core.atomic import write_error
+    from lanesim.env.episode import make_env, run_episodes
+    from lanesim.experiments.batch.fingerprint import Inputs, checkpoint_file, scenario_files
+    from lanesim.experiments.batch.run import stopped
+    from lanesim.experiments.batch.single import CHANGED_HINT, RunFolder, run_settings
+    from lanesim.observe.video import write_video
+
+    folder = RunFolder(options.out, command)
     overrides = agent_overrides(options.agent)
     if options.safety:
         overrides.setdefault("ego", {})["safety"] = options.safety
     env = make_env(options.scenario, backend=backend, gui=options.gui,
                    ego_driver=ego_driver_for(options.agent), overrides=overrides)
+    rows: list = []
     try:
-        policy = make_agent(options.agent, env.observation_space)
-        log = EpisodeLog(options.out / "episodes.csv")
-        # As `lanesim batch` does: an episode whose row is already there is not run again.
-        done = log.done_keys()
         label = env.scenario.name
+        checkpoint = checkpoint_file(options.agent)
+        # Hashed before the policy loads its checkpoint; checked again after each episode.
+        inputs = Inputs([*scenario_files(label, env.scenario),
+                         *([checkpoint] if checkpoint else [])])
+        policy = make_agent(options.agent, env.observation_space)
+        folder.check(label, policy.name, run_settings(env.scenario), inputs)
+        # As `lanesim batch` does: an episode whose row is already there is not run again.
+        done = folder.log.done_keys()
         todo = [e for e in range(options.episodes)
                 if (label, policy.name, options.seed, e) not in done]
         if len(todo) < options.episodes:
-            print(f"skipping {options.episodes - len(todo)} episode(s) already in {log.path} "
-                  f"(scenario {label}, agent {policy.name}, seed {options.seed})")
-        rows = []
-        for episode in tqdm(todo, desc=f"{options.agent} episodes",
-                            disable=options.quiet, unit="ep"):
-            frames = [] if options.video and episode == todo[0] else None
-            episode_rows = run_episodes(env, policy, options.seed, episode, frames)
-            # Made once an episode has finished: a scenario that cannot start leaves no folder.
-            make_output_folder(options.out)
-            log.append(episode_rows)
-            rows += episode_rows
-            if frames:
-                path = write_video(frames, options.out / f"episode{episode}.mp4",
-                                   options.video_fps)
-                print(f"video: {path} ({len(frames)} frames, one per "
-                      f"{env.scenario.episode.decision_interval_s:g} s decision, "
-                      f"{options.video_fps} fps)")
+            print(f"skipping {options.episodes - len(todo)} episode(s) already in "
+                  f"{folder.log.path} (scenario {label}, agent {policy.name}, seed "
+                  f"{options.seed})")
+        try:
+            for episode in tqdm(todo, desc=f"{options.agent} episodes",
+                                disable=options.quiet, unit="ep"):
+                frames = [] if options.video and episode == todo[0] else None
+                inputs.check(f"'lanesim {command}'", CHANGED_HINT)
+                episode_rows = run_episodes(env, policy, options.seed, episode, frames)
+                inputs.check(f"'lanesim {command}'", CHANGED_HINT)
+                folder.append(episode_rows, options.seed, options.episodes)
+                rows += episode_rows
+                if frames:
+                    video = options.out / f"episode{episode}.mp4"
+                    try:
+                        path = write_video(frames, video, options.video_fps)
+                    except OSError as err:
+                        raise write_error(video, err, "the episode's row is kept") from None
+                    print(f"video: {path} ({len(frames)} frames, one per "
+                          f"{env.scenario.episode.decision_interval_s:g} s decision, "
+                          f"{options.video_fps} fps)")
+        except LanesimError as err:
+            refused = folder.close("failed", err)
+            if folder.record is None:
+                raise  # nothing was written: the plain error
+            raise stopped(err, command, folder.log, refused) from None
+        except BaseException:
+            folder.close("interrupted")
+            raise
+        folder.close("complete")
     finally:
         env.close()
-    if rows:
-        print(format_table(rows, TABLE_COLUMNS))
-    print(f"episodes: {log.path}")
-    return 0
+    return rows, folder.log.path

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import lanesim
-from lanesim.core.atomic import atomic_open
+from lanesim.core.atomic import atomic_open, write_error
 from lanesim.core.errors import LanesimError
 
 MANIFEST = "manifest.json"
@@ -70,16 +70,24 @@ def read(folder: Path) -> dict[str, Any] | None:
     if not path.exists():
         return None
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        stored = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
         raise LanesimError(path, f"unreadable manifest: {err}",
                            "restore it, or use another --out") from None
+    if not isinstance(stored, dict):
+        raise LanesimError(path, "unreadable manifest: not a JSON object",
+                           "restore it, or use another --out")
+    return stored
 
 
 def write(folder: Path, manifest: dict[str, Any]) -> None:
-    with atomic_open(folder / MANIFEST) as f:
-        json.dump(manifest, f, indent=2, sort_keys=False, allow_nan=False, default=str)
-        f.write("\n")
+    """Write the manifest atomically; a refusal of the disk is one LanesimError."""
+    try:
+        with atomic_open(folder / MANIFEST) as f:
+            json.dump(manifest, f, indent=2, sort_keys=False, allow_nan=False, default=str)
+            f.write("\n")
+    except OSError as err:
+        raise write_error(folder / MANIFEST, err) from None
 
 
 def difference(stored: Any, wanted: Any, path: str = "") -> str | None:

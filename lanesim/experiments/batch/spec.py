@@ -44,6 +44,9 @@ from lanesim.core.seeds import MAX_EPISODES_PER_SEED
 MAX_SEED = 2_000_000
 #: Seeds one batch may list, however they are written (a list, a range, --seeds A-B).
 MAX_SEEDS = 100_000
+#: The longest time limit an episode may be given: ten days, above the longest default
+#: (20 × (36,000 s + 3,600 s) = 792,000 s); the OS's wait timers overflow at ~24 days.
+MAX_EPISODE_TIMEOUT_S = 864_000.0
 
 
 @dataclass(frozen=True)
@@ -69,7 +72,8 @@ class SpecFile:
     out: str = option("", doc="output folder (default: runs/<spec name>)")
     episode_timeout_s: float = option(
         0.0, doc="an episode running longer is killed with its worker and recorded as an "
-        "error (0: max(120 s, 20 × the episode's simulated time))", min=0.0)
+        "error (0: max(120 s, 20 × the episode's simulated time))", min=0.0,
+        max=MAX_EPISODE_TIMEOUT_S)
     baseline: str = option("", doc="one of the agents: the report compares every agent "
                            "with it on the same seeds (paired.csv); empty: no comparison")
 

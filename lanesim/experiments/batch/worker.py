@@ -31,12 +31,18 @@ class TaskResult:
     worker_s: float = 0.0
     #: False for a failure a second try would repeat (an episode past its time limit).
     retry: bool = True
+    #: Why it is not tried again, when ``retry`` is False (said in errors.log and at the end).
+    no_retry: str = ""
 
 
 def timed_out(task: Task) -> TaskResult:
-    """The result of a task whose worker was killed at its time limit (both backends)."""
+    """The result of a task whose worker was killed at its time limit (both backends).
+
+    It is not retried: the second try would most likely hang the same way and hold a
+    worker for another whole time limit."""
     return TaskResult(ok=False, error=f"timed out after {task.timeout_s:g} s (the episode "
-                      f"was killed with its worker)", retry=False, worker_s=task.timeout_s)
+                      f"was killed with its worker)", retry=False, worker_s=task.timeout_s,
+                      no_retry="an episode past its time limit is not run again")
 
 
 class EpisodeWorker:

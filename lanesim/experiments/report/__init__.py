@@ -16,7 +16,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from lanesim.core.atomic import write_error
 from lanesim.core.errors import LanesimError
+from lanesim.experiments.episode_log import read_checked
 from lanesim.experiments.report.paired import PAIRED, compare_paired, write_paired
 from lanesim.experiments.report.plots import plot_distributions, plot_kpi_bars
 from lanesim.experiments.report.summary import MIN_EPISODES, read_episodes, summarise, write_summary
@@ -49,6 +51,7 @@ def build_report(folder: Path, baseline: str | None = None) -> Report:
     if not path.is_file():
         raise LanesimError(folder, f"no {EPISODES} here", "give a folder written by "
                            "'lanesim batch' (or 'lanesim run')")
+    read_checked(path)  # a short or malformed row is refused at its line, never counted
     try:
         episodes = read_episodes(path)
     except (ValueError, pd.errors.ParserError) as err:
@@ -63,16 +66,25 @@ def build_report(folder: Path, baseline: str | None = None) -> Report:
                            f"agents here: {', '.join(agents) or 'none'}")
     order = _spec_order(folder)
     summary = summarise(episodes, order)
-    files = [write_summary(summary, folder / SUMMARY)]
+    files = [_save(write_summary, summary, folder / SUMMARY)]
     paired = None
     if baseline is not None:
         paired = compare_paired(episodes, baseline, order)
-        files.append(write_paired(paired, folder / PAIRED))
+        files.append(_save(write_paired, paired, folder / PAIRED))
     if len(summary):
-        files.append(plot_kpi_bars(summary, folder / PLOTS[0]))
+        files.append(_save(plot_kpi_bars, summary, folder / PLOTS[0]))
         if (episodes["reason"] != "error").any():
-            files.append(plot_distributions(episodes, folder / PLOTS[1]))
+            files.append(_save(plot_distributions, episodes, folder / PLOTS[1]))
     return Report(folder, summary, files, paired)
+
+
+def _save(write, data, path: Path) -> Path:
+    """``write(data, path)``; a full disk (any refusal) is one line, the old file kept."""
+    try:
+        return write(data, path)
+    except OSError as err:
+        raise write_error(path, err, f"the old {path.name} is kept; episodes.csv is "
+                          "untouched, 'lanesim report' rebuilds it") from None
 
 
 def _spec_order(folder: Path) -> list[tuple[str, str]]:

@@ -147,8 +147,9 @@ def test_half_written_last_line_is_repaired(tmp_path, tail):
     from lanesim.experiments.episode_log import EpisodeLog
 
     path = tmp_path / "episodes.csv"
-    padding = "," * (len(COLUMNS) - 4)
-    path.write_bytes(f"{','.join(COLUMNS)}\nhighway3/dense,sumo,1,0{padding}\n".encode() + tail)
+    row = dict.fromkeys(COLUMNS, "") | {"scenario": "highway3/dense", "agent": "sumo",
+                                         "seed": "1", "episode": "0", "reason": "timeout"}
+    path.write_bytes(f"{','.join(COLUMNS)}\n{','.join(row.values())}\n".encode() + tail)
     log = EpisodeLog(path)
     assert log.repair() == len(tail)
     assert log.done_keys() == {("highway3/dense", "sumo", 1, 0)}
