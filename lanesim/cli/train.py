@@ -3,8 +3,12 @@
 Writes ``OUT/checkpoint.pt`` (atomically, every ``--checkpoint-every`` steps and
 at the end), ``OUT/training.csv`` (one row per episode), ``OUT/learning_curve.png``
 and ``OUT/config.json``. ``--resume OUT`` continues a stopped run from its
-checkpoint; ``--init-from CKPT [--freeze-conv]`` starts from another model's
-weights (transfer learning). ``--backend ray --actors N [--address ADDR]``
+checkpoint with its saved settings; ``--steps N`` with it sets the steps to have
+trained in all (more or fewer than before; a run already past N is refused).
+Ctrl-C or SIGTERM stops at the step under way, saves the checkpoint and the learning
+curve, and prints the command that continues (exit status 130).
+``--init-from CKPT [--freeze-conv]`` starts from another model's weights (transfer
+learning). ``--backend ray --actors N [--address ADDR]``
 trains Ape-X style: N simulation actors on Ray feed one learner (a local Ray
 without ``--address``; ``--address auto`` joins a running cluster).
 """
@@ -13,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import shlex
+import sys
 import typing
 from pathlib import Path
 
@@ -89,7 +95,7 @@ def _check_fit(cfg, init_from: str | None) -> None:
     try:
         if init_from:
             check_signature(load_checkpoint(init_from), env.observation_space,
-                            f"--init-from {init_from}")
+                            f"--init-from {init_from}", training=True)
     finally:
         env.close()
 
@@ -114,8 +120,9 @@ def main(options: argparse.Namespace) -> int:
         if value is not None and f["name"] not in _OWN_FLAGS:
             fields[f["name"]] = value
     cfg = original_preset(**fields) if options.preset == "original" else DQNConfig(**fields)
-    if cfg.learning_starts >= cfg.total_steps and options.resume is None:
-        # (a resumed run keeps the settings its checkpoint saved: these flags say little)
+    if options.resume is not None:
+        cfg = _resumed_config(options.resume, options.total_steps)
+    elif cfg.learning_starts >= cfg.total_steps:
         print(f"note: --steps {cfg.total_steps} ends inside the observing phase: no gradient "
               f"update will happen: learning starts at {cfg.learning_starts} "
               "(lower --learning-starts or raise --steps)")
@@ -132,12 +139,51 @@ def main(options: argparse.Namespace) -> int:
         if cfg.num_envs != 1:
             raise LanesimError("--num-envs", "the Ray backend runs one env per actor",
                                "use --actors N instead")
-        train_distributed(cfg, DistributedConfig(actors=options.actors, address=options.address),
-                          out, resume=options.resume is not None, init_from=options.init_from,
-                          quiet=options.quiet)
+        try:
+            train_distributed(cfg, DistributedConfig(actors=options.actors,
+                                                     address=options.address),
+                              out, resume=options.resume is not None,
+                              init_from=options.init_from, quiet=options.quiet)
+        except KeyboardInterrupt as stop:
+            return _interrupted(stop, options, out, cfg.scenario)
         return 0
     if options.address:
         raise LanesimError("--address", "needs --backend ray", "add --backend ray")
-    train(cfg, out, resume=options.resume is not None, init_from=options.init_from,
-          quiet=options.quiet)
+    try:
+        train(cfg, out, resume=options.resume is not None, init_from=options.init_from,
+              quiet=options.quiet)
+    except KeyboardInterrupt as stop:
+        return _interrupted(stop, options, out, cfg.scenario)
     return 0
+
+
+def _resumed_config(folder: Path, steps: int | None):
+    """The config a resumed run trains with: its saved one, with ``--steps`` (the steps
+    to have trained in all) if given; the run's other flags are its checkpoint's."""
+    from lanesim.agents.dqn.checkpoint import CHECKPOINT_NAME, checkpoint_config, load_checkpoint
+
+    saved = checkpoint_config(load_checkpoint(folder / CHECKPOINT_NAME))
+    return dataclasses.replace(saved, total_steps=steps or saved.total_steps)
+
+
+def _interrupted(stop: KeyboardInterrupt, options: argparse.Namespace, out: Path,
+                 scenario: str) -> int:
+    """Ctrl-C or SIGTERM: one line saying what was saved and the command that goes on."""
+    from lanesim.agents.dqn.stopping import TrainingInterrupted
+
+    if not isinstance(stop, TrainingInterrupted):  # before the loop, or a second signal
+        raise stop
+    if stop.finished:
+        agent = shlex.quote(f"dqn:{stop.checkpoint}")
+        line = (f"interrupted by {stop.signal_name} in the Testing phase: training had "
+                f"finished ({stop.step} steps), {stop.saved()}; test the model with: "
+                f"lanesim eval {shlex.quote(scenario)} --agent {agent}")
+    else:
+        command = ["lanesim", "train", "--resume", str(out)]
+        if options.backend == "ray":
+            command += ["--backend", "ray", "--actors", str(options.actors)]
+            command += ["--address", options.address] if options.address else []
+        line = (f"interrupted by {stop.signal_name} at step {stop.step} of "
+                f"{stop.total_steps}: {stop.saved()}; continue with: {shlex.join(command)}")
+    sys.stderr.write(f"lanesim: {line}\n")
+    return 130

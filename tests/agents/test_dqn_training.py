@@ -158,7 +158,7 @@ def test_resume_drops_log_rows_written_after_its_checkpoint(tmp_path, tiny_scena
     train(dataclasses.replace(cfg, total_steps=250), tmp_path, resume=True, quiet=True,
           log=lambda *_: None)
     log = pd.read_csv(tmp_path / "training.csv")
-    episodes = log.loc[log["phase"].isin(("observe", "train")), "episode"].tolist()
+    episodes = log.loc[log["phase"].isin(("observe", "refill", "train")), "episode"].tolist()
     assert episodes == list(range(1, len(episodes) + 1))  # each episode once, in order
     assert log["step"].is_monotonic_increasing
     assert load_checkpoint(tmp_path)["episode"] == episodes[-1]

@@ -19,6 +19,7 @@ On one machine ``ray.init()`` starts a local Ray; on a cluster pass
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -33,8 +34,22 @@ from lanesim.agents.dqn.config import DQNConfig
 from lanesim.agents.dqn.envs import make_vector_env
 from lanesim.agents.dqn.networks import make_network
 from lanesim.agents.dqn.replay import ReplayMemory
-from lanesim.agents.dqn.train import Collector, finish, linear_epsilon, make_shield, start_run
-from lanesim.agents.dqn.training import TrainingLog, resolve_config
+from lanesim.agents.dqn.stopping import StopRequests, TrainingInterrupted
+from lanesim.agents.dqn.train import (
+    PHASE_LABELS,
+    Collector,
+    check_machine,
+    finish,
+    linear_epsilon,
+    make_shield,
+    start_run,
+)
+from lanesim.agents.dqn.training import (
+    TrainingLog,
+    WriteFailed,
+    resolve_config,
+    write_config,
+)
 from lanesim.core.atomic import write_text
 from lanesim.core.errors import LanesimError
 
@@ -144,13 +159,18 @@ def _ray():
 
 def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume: bool = False,
                       init_from: str | None = None, quiet: bool = False, log=print) -> Path:
-    """Ape-X-style training on Ray; the same outputs as :func:`lanesim.agents.dqn.train.train`."""
+    """Ape-X-style training on Ray; the same outputs, resume, stop on a signal and
+    refusals as :func:`lanesim.agents.dqn.train.train`."""
     from tqdm import tqdm
 
     ray = _ray()
     if dist.actors < 1:
         raise LanesimError("--actors", f"{dist.actors} actors", "use at least 1")
     cfg = resolve_config(cfg, out, resume, init_from)
+    # Actors on a cluster (an address) run on its machines; a local Ray's run on this one.
+    check_machine(cfg, 0 if dist.address else dist.actors, dist.actors, resume,
+                  where="--actors")
+    write_config(cfg, out)
     started_ray = not ray.is_initialized()
     if started_ray:
         # address="local" always starts a private Ray, even if a cluster runs here.
@@ -161,6 +181,8 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
     space, n_actions = probe.single_observation_space, int(probe.single_action_space.n)
     probe.close()
     remote_actor = ray.remote(num_cpus=1)(SimulationActor)
+    run = None
+    stopping = contextlib.ExitStack()
     try:
         run = start_run(cfg, out, space, n_actions, resume, init_from, log)
         memory = ReplayMemory(cfg.buffer_size, run.signature, dist.actors)
@@ -196,9 +218,10 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
         loss = math.nan
         run.start_clock()
         bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
-                   desc="Observing" if run.observing else "Training")
+                   desc=PHASE_LABELS[run.phase])
         next_checkpoint = (run.step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-        while run.step < cfg.total_steps:
+        stop = stopping.enter_context(StopRequests())
+        while run.step < cfg.total_steps and stop.signal is None:
             ready, _ = ray.wait(list(pending), num_returns=1)
             i = pending.pop(ready[0])
             try:
@@ -218,8 +241,7 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
             new_loss = run.maybe_update(memory, new_steps)
             loss = loss if new_loss is None else new_loss
             bar.update(new_steps)
-            if not run.observing:
-                bar.set_description("Training")
+            bar.set_description(PHASE_LABELS[run.phase], refresh=False)
             if run.learner.updates - published_at >= dist.publish_every_updates:
                 weights = ray.put({k: v.cpu() for k, v in
                                    run.learner.online.state_dict().items()})
@@ -232,9 +254,15 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
             pending[actors[i].collect.remote(dist.collect_steps, epsilon_for(i), weights)] = i
         bar.close()
         ckpt = run.checkpoint(epsilon_for(0))
+        if stop.signal is not None:
+            raise TrainingInterrupted(stop.signal, run.step, cfg.total_steps, ckpt,
+                                      tlog.plot())
         ray.get([a.close.remote() for a in actors], timeout=60)
         log(f"actor restarts: {sum(restarts)} ({', '.join(map(str, restarts))})")
+    except WriteFailed as err:
+        raise err if run is None else run.after_write_failure(err) from None
     finally:
+        stopping.close()
         if started_ray:
             ray.shutdown()
     finish(cfg, ckpt, tlog, run, log)

@@ -11,6 +11,7 @@ import gymnasium as gym
 import torch
 
 from lanesim.agents.dqn.config import DQNConfig
+from lanesim.agents.dqn.stopping import ignore_stop_signals
 from lanesim.env.lanesim_env import LanesimEnv
 from lanesim.env.vector import LanesimVectorEnv
 
@@ -28,12 +29,15 @@ def make_env(scenario: str, overrides: dict, worker: bool = False):
 
     In a ``worker`` process (one env each) OpenCV and torch keep to one thread
     before any work starts: with their default pools every worker spread over
-    all cores, and two workers ran slower than one in-process env.
+    all cores, and two workers ran slower than one in-process env. A worker leaves
+    Ctrl-C and SIGTERM to the trainer, which stops at a step and closes it
+    (:mod:`~lanesim.agents.dqn.stopping`).
     """
     def thunk():
         if worker:
             import cv2
 
+            ignore_stop_signals()
             cv2.setNumThreads(1)
             torch.set_num_threads(1)
         return LanesimEnv(scenario, overrides=overrides)

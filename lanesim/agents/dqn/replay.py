@@ -10,6 +10,7 @@ single-process trainer and the distributed learner (one stream per actor) use it
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import cv2
@@ -30,26 +31,47 @@ class ReplayMemory:
         self.streams = streams
         self.size = max(2, capacity // streams)
         self.stack = {k: signature[k][0][0] for k in ("image", "sensor") if k in signature}
-        self.frames: dict[str, np.ndarray] = {}
-        if "image" in signature:
-            _, h, w = signature["image"][0]
-            self.frames["image"] = np.zeros((streams, self.size, h, w), np.uint8)
-        if "sensor" in signature:
-            self.frames["sensor"] = np.zeros((streams, self.size, signature["sensor"][0][1]),
-                                             np.uint8)
-        self.ego = (np.zeros((streams, self.size, signature["ego"][0][0]), np.float32)
-                    if "ego" in signature else None)
-        self.kinematics = (np.zeros((streams, self.size, *signature["kinematics"][0]),
-                                    np.float32) if "kinematics" in signature else None)
-        self.first = np.zeros((streams, self.size), bool)
-        self.has_transition = np.zeros((streams, self.size), bool)
-        self.action = np.zeros((streams, self.size), np.int64)
-        self.reward = np.zeros((streams, self.size), np.float32)
-        self.terminated = np.zeros((streams, self.size), bool)
-        self.written = np.zeros((streams, self.size), bool)
+        arrays = {name: np.zeros(shape, dtype)
+                  for name, (shape, dtype) in self.layout(capacity, signature, streams).items()}
+        self.frames: dict[str, np.ndarray] = {k: arrays.pop(k) for k in ("image", "sensor")
+                                              if k in arrays}
+        self.ego = arrays.pop("ego", None)
+        self.kinematics = arrays.pop("kinematics", None)
+        self.first = arrays["first"]
+        self.has_transition = arrays["has_transition"]
+        self.action = arrays["action"]
+        self.reward = arrays["reward"]
+        self.terminated = arrays["terminated"]
+        self.written = arrays["written"]
         self.cursor = np.zeros(streams, np.int64)  # next slot to write
         self.current = np.full(streams, -1, np.int64)  # slot of the latest observation
         self.count = 0
+
+    @staticmethod
+    def layout(capacity: int, signature: dict[str, list], streams: int = 1
+               ) -> dict[str, tuple[tuple[int, ...], type]]:
+        """Every array a memory of ``capacity`` holds: name → (shape, dtype)."""
+        size = max(2, capacity // streams)
+        arrays: dict[str, tuple[tuple[int, ...], type]] = {}
+        if "image" in signature:
+            _, h, w = signature["image"][0]
+            arrays["image"] = ((streams, size, h, w), np.uint8)
+        if "sensor" in signature:
+            arrays["sensor"] = ((streams, size, signature["sensor"][0][1]), np.uint8)
+        if "ego" in signature:
+            arrays["ego"] = ((streams, size, signature["ego"][0][0]), np.float32)
+        if "kinematics" in signature:
+            arrays["kinematics"] = ((streams, size, *signature["kinematics"][0]), np.float32)
+        for name, dtype in (("first", bool), ("has_transition", bool), ("action", np.int64),
+                            ("reward", np.float32), ("terminated", bool), ("written", bool)):
+            arrays[name] = ((streams, size), dtype)
+        return arrays
+
+    @classmethod
+    def bytes_needed(cls, capacity: int, signature: dict[str, list], streams: int = 1) -> int:
+        """The bytes a memory of ``capacity`` allocates, known before it does."""
+        return sum(math.prod(shape) * np.dtype(dtype).itemsize
+                   for shape, dtype in cls.layout(capacity, signature, streams).values())
 
     def bytes_per_transition(self) -> float:
         arrays = [*self.frames.values(), self.first, self.has_transition, self.action,

@@ -31,11 +31,20 @@ from lanesim.agents.dqn.envs import (
     scenario_overrides,
 )
 from lanesim.agents.dqn.learner import Learner
+from lanesim.agents.dqn.limits import check_env_count, check_replay_memory
 from lanesim.agents.dqn.networks import greedy_actions, make_network
 from lanesim.agents.dqn.pipeline import Learning, start_learning
 from lanesim.agents.dqn.policy import load_policy
 from lanesim.agents.dqn.replay import ReplayMemory
-from lanesim.agents.dqn.training import Run, TrainingLog, resolve_config, restore
+from lanesim.agents.dqn.stopping import StopRequests, TrainingInterrupted
+from lanesim.agents.dqn.training import (
+    Run,
+    TrainingLog,
+    WriteFailed,
+    resolve_config,
+    restore,
+    write_config,
+)
 from lanesim.agents.shield import SafetyShield, ShieldConfig, shielded
 from lanesim.env.episode import run_episode
 from lanesim.env.lanesim_env import LanesimEnv
@@ -135,20 +144,81 @@ def start_run(cfg: DQNConfig, out: Path, observation_space: gym.spaces.Dict, n_a
     return run
 
 
+def check_machine(cfg: DQNConfig, workers: int, streams: int, resumed: bool = False,
+                  where: str = "--num-envs") -> None:
+    """Refuse a run this machine cannot hold (:mod:`~lanesim.agents.dqn.limits`), before
+    an env is started or a file written: ``workers`` env processes (``where`` names
+    their count's flag), a replay memory of ``streams`` streams."""
+    if cfg.vector_env == "egos":
+        check_env_count(cfg.num_envs, "egos", where)
+    elif workers:
+        check_env_count(workers, "processes", where)
+    # One ego's spaces (SUMO does not start): what each stream of the memory stores.
+    probe = LanesimEnv(cfg.scenario, overrides={**scenario_overrides(cfg),
+                                                "egos": {"count": 1}})
+    try:
+        signature = space_signature(probe.observation_space)
+    finally:
+        probe.close()
+    check_replay_memory(cfg.buffer_size, signature, streams, workers, resumed=resumed)
+
+
+#: The progress bar's label of each phase.
+PHASE_LABELS = {"observe": "Observing", "refill": "Refilling replay", "train": "Training"}
+
+
+class ProgressBar:
+    """The loop's tqdm bar: the phase, ε as it is now, the last episode's speed."""
+
+    def __init__(self, run: Run, quiet: bool) -> None:
+        from tqdm import tqdm
+
+        self.label = PHASE_LABELS[run.phase]
+        self.bar = tqdm(total=run.cfg.total_steps, initial=run.step, disable=quiet,
+                        unit="step", desc=self.label)
+        self.shown: dict[str, str] = {}
+
+    def update(self, run: Run, new_steps: int, epsilon: float, finished: list[dict]) -> None:
+        self.bar.update(new_steps)
+        if self.label != PHASE_LABELS[run.phase]:
+            self.label = PHASE_LABELS[run.phase]
+            self.bar.set_description(self.label, refresh=False)
+        shown = dict(self.shown, eps=f"{epsilon:.2f}")
+        if finished:
+            shown["speed_kmh"] = f"{finished[-1]['avg_speed_kmh']:.1f}"
+        if shown != self.shown:  # redrawn at tqdm's own pace, not at every step
+            self.bar.set_postfix(shown, refresh=False)
+            self.shown = shown
+
+    def close(self) -> None:
+        self.bar.close()  # tqdm: a second close does nothing
+
+
 def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None = None,
           quiet: bool = False, log=print, on_step=None) -> Path:
     """Train (or resume) into ``out``; returns the final checkpoint's path.
 
-    ``on_step(run)``, if given, is called after every step of the envs (benchmarks).
+    On resume the saved config wins but for ``cfg.total_steps``: the steps to have
+    trained in all (:func:`~lanesim.agents.dqn.training.resolve_config`). SIGINT or
+    SIGTERM stops the run at the step under way, saves its checkpoint and learning
+    curve and raises :class:`~lanesim.agents.dqn.stopping.TrainingInterrupted`; a full
+    disk raises one :class:`~lanesim.agents.dqn.training.WriteFailed`, the last
+    checkpoint kept whole. ``on_step(run)``, if given, is called after every step of
+    the envs (benchmarks).
     """
-    from tqdm import tqdm
-
     cfg = resolve_config(cfg, out, resume, init_from)
+    check_machine(cfg, cfg.num_envs if env_processes(cfg) else 0, cfg.num_envs, resume)
+    write_config(cfg, out)
     envs = make_vector_env(cfg, cfg.num_envs, processes=env_processes(cfg))
     learning: Learning | None = None
+    run: Run | None = None
+    bar: ProgressBar | None = None
     try:
         run = start_run(cfg, out, envs.single_observation_space,
                         int(envs.single_action_space.n), resume, init_from, log)
+        if resume:
+            log(f"resuming {out} at step {run.step}: training on to {cfg.total_steps} steps"
+                f" (refilling the replay memory first, to step {run.observe_until})")
         memory = ReplayMemory(cfg.buffer_size, run.signature, cfg.num_envs)
         tlog = TrainingLog(out, resume=resume, resume_step=run.step if resume else None)
         log(f"replay memory: {memory.bytes_per_transition():.0f} bytes per transition, "
@@ -160,28 +230,30 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
         learning = start_learning(run, memory, cfg.num_envs, lambda: make_network(
             cfg, run.signature, run.n_actions))
         run.start_clock()
-        bar = tqdm(total=cfg.total_steps, initial=run.step, disable=quiet, unit="step",
-                   desc="Observing" if run.observing else "Training")
-        while run.step < cfg.total_steps:
-            epsilon = 1.0 if run.observing else linear_epsilon(cfg, run.step)
-            finished = collector.step(learning.acting_net(), epsilon,
-                                      while_stepping=learning.step_done)
-            bar.update(cfg.num_envs)
-            if not run.observing:
-                bar.set_description("Training")
-            run.log_episodes(tlog, finished, epsilon, learning.loss)
-            if finished:
-                bar.set_postfix(speed_kmh=f"{finished[-1]['avg_speed_kmh']:.1f}",
-                                eps=f"{epsilon:.2f}")
-            if run.step % cfg.checkpoint_every < cfg.num_envs:
-                learning.drain()
-                run.checkpoint(epsilon)
-            if on_step is not None:
-                on_step(run)
-        bar.close()
-        learning.drain()
-        ckpt = run.checkpoint(epsilon)
+        bar = ProgressBar(run, quiet)
+        with StopRequests() as stop:
+            while run.step < cfg.total_steps and stop.signal is None:
+                epsilon = 1.0 if run.observing else linear_epsilon(cfg, run.step)
+                finished = collector.step(learning.acting_net(), epsilon,
+                                          while_stepping=learning.step_done)
+                run.log_episodes(tlog, finished, epsilon, learning.loss)
+                bar.update(run, cfg.num_envs, epsilon, finished)
+                if run.step % cfg.checkpoint_every < cfg.num_envs and stop.signal is None:
+                    learning.drain()
+                    run.checkpoint(epsilon)
+                if on_step is not None:
+                    on_step(run)
+            bar.close()
+            learning.drain()
+            ckpt = run.checkpoint(epsilon)
+            if stop.signal is not None:
+                raise TrainingInterrupted(stop.signal, run.step, cfg.total_steps, ckpt,
+                                          tlog.plot())
+    except WriteFailed as err:
+        raise err if run is None else run.after_write_failure(err) from None
     finally:
+        if bar is not None:
+            bar.close()  # before any message: not on the bar's line
         if learning is not None:
             learning.close()
         envs.close()
@@ -190,20 +262,28 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
 
 
 def finish(cfg: DQNConfig, ckpt_path: Path, tlog: TrainingLog, run: Run, log) -> None:
-    """Learning curve, the Testing phase (greedy episodes on held-out seeds), Finished."""
-    tlog.plot()
+    """Learning curve, the Testing phase (greedy episodes on held-out seeds), Finished.
+
+    A signal in the Testing phase stops it after the episode under way: training is
+    done and saved by then (:class:`~lanesim.agents.dqn.stopping.TrainingInterrupted`
+    with ``finished``)."""
+    curve = tlog.plot()
     if cfg.test_episodes:
         log("Testing: greedy episodes on held-out seeds")
         env = LanesimEnv(cfg.scenario, overrides=scenario_overrides(cfg))
         try:
             policy = load_policy(str(ckpt_path), env.observation_space)
-            for k in range(cfg.test_episodes):
-                row = run_episode(env, policy, 10_000 + cfg.seed, k)
-                tlog.episode({**row, "step": run.step, "episode": k, "epsilon": 0.0,
-                              "loss": math.nan, "steps_per_s": math.nan,
-                              "updates_per_s": math.nan, "phase": "test"})
-                log(f"  test episode {k}: {row['avg_speed_kmh']:.1f} km/h, "
-                    f"{row['lane_changes']} lane changes, {row['collisions']} collisions")
+            with StopRequests() as stop:
+                for k in range(cfg.test_episodes):
+                    row = run_episode(env, policy, 10_000 + cfg.seed, k)
+                    tlog.episode({**row, "step": run.step, "episode": k, "epsilon": 0.0,
+                                  "loss": math.nan, "steps_per_s": math.nan,
+                                  "updates_per_s": math.nan, "phase": "test"})
+                    log(f"  test episode {k}: {row['avg_speed_kmh']:.1f} km/h, "
+                        f"{row['lane_changes']} lane changes, {row['collisions']} collisions")
+                    if stop.signal is not None:
+                        raise TrainingInterrupted(stop.signal, run.step, cfg.total_steps,
+                                                  ckpt_path, curve, finished=True)
         finally:
             env.close()
     log(f"Finished: {run.step} steps, {run.episode} episodes, checkpoint {ckpt_path}")
