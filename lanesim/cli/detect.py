@@ -33,8 +33,8 @@ import numpy as np
 
 from lanesim.cli.common import (
     finite_float,
-    non_negative_int,
     positive_int,
+    seed_number,
 )
 from lanesim.core.atomic import atomic_open, atomic_path, check_output_folder, make_output_folder
 from lanesim.core.errors import LanesimError
@@ -71,16 +71,6 @@ def add_parser(sub) -> None:
                    help="write every K-th frame's overlay (scenario)")
     p.add_argument("--roi", help="image/video: region of interest x1,y1,x2,y2,x3,y3[,...] px")
     p.set_defaults(func=main)
-
-
-def seed_number(text: str) -> int:
-    """A seed within the cap batch, warm, run and eval apply (SUMO's seed is 32-bit)."""
-    from lanesim.experiments.batch.spec import MAX_SEED
-
-    seed = non_negative_int(text)
-    if seed > MAX_SEED:
-        raise argparse.ArgumentTypeError(f"{text!r}: seeds go up to {MAX_SEED}")
-    return seed
 
 
 def main(options: argparse.Namespace) -> int:
