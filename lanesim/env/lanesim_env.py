@@ -179,7 +179,7 @@ class LanesimEnv(gym.Env):
         self._traffic = TrafficStart(sc, self.network, self.route, self._window)
         # close() is the contract; an env dropped without it (or alive at exit) still
         # ends its SUMO child and removes its route files (weakref.finalize, not __del__).
-        weakref.finalize(self, _release, self._sim, self._traffic)
+        weakref.finalize(self, end_simulation, self._sim, self._traffic)
 
     # -- episode -------------------------------------------------------------
 
@@ -270,11 +270,11 @@ class LanesimEnv(gym.Env):
         return self.video_frame()
 
     def close(self) -> None:
-        _release(self._sim, self._traffic)
+        end_simulation(self._sim, self._traffic)
         self._episode.done = True
 
 
-def _release(sim: Simulation, traffic: TrafficStart) -> None:
+def end_simulation(sim: Simulation, traffic: TrafficStart) -> None:
     """End SUMO (the TraCI process or libsumo's simulation) and remove the route files;
     doing it again does nothing."""
     sim.close()

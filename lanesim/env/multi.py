@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 
 import numpy as np
 from gymnasium import spaces
@@ -46,6 +47,7 @@ from lanesim.env.ego import EgoEpisode, EgoViews
 from lanesim.env.lanesim_env import (
     EGO_DRIVERS,
     SUMO_SEED_RANGE,
+    end_simulation,
     lane_widths,
     network_for,
     video_frame,
@@ -135,6 +137,8 @@ class ManyEgos:
         self.places = FreePlaces(self._sim, self.network, self.route, self.coords,
                                  sc.ego.max_speed_mps)
         self.rng = np.random.default_rng()
+        # Dropped without close() (or alive at exit): SUMO still ends, route files go.
+        weakref.finalize(self, end_simulation, self._sim, self._traffic)
 
     # -- set-up -----------------------------------------------------------------
 
@@ -427,7 +431,6 @@ class ManyEgos:
         return np.concatenate(rows, axis=0)
 
     def close(self) -> None:
-        self._sim.close()
-        self._traffic.close()
+        end_simulation(self._sim, self._traffic)
         for episode in self.episodes.values():
             episode.done = True

@@ -72,6 +72,21 @@ def test_a_dropped_traci_env_ends_its_sumo(tmp_path):
     assert_sumo_said_nothing(done.stderr)
 
 
+def test_a_dropped_group_of_egos_ends_its_sumo(tmp_path):
+    done = run_script(tmp_path, """
+        from lanesim.env.vector import LanesimVectorEnv
+        envs = LanesimVectorEnv(2, "highway3/dense", backend="traci", overrides=SHORT)
+        envs.reset(seed=0)
+        pid, folder = envs.egos._sim._api._process.pid, envs.egos._traffic._folder
+        assert running(pid) and folder.is_dir()
+        del envs
+        gc.collect()
+        print("after drop: running", running(pid), "route files", folder.exists())
+    """)
+    assert "after drop: running False route files False" in done.stdout
+    assert_sumo_said_nothing(done.stderr)
+
+
 def test_exiting_with_two_envs_open_leaves_no_sumo_and_no_complaint(tmp_path):
     # The first env takes libsumo, the second a SUMO process over TraCI; neither is closed.
     done = run_script(tmp_path, """
