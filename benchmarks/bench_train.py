@@ -6,14 +6,16 @@ Two tables on ``highway3/dense`` (resets included, rates over the timed steps):
    to a replay memory as in training: one in-process env, and two env worker
    processes (``AsyncVectorEnv``, spawn) with each worker kept to one OpenCV and
    one torch thread (as ``lanesim.agents.dqn.envs.make_env`` does) and, for comparison, with
-   the libraries' default thread pools (as before).
+   the libraries' default thread pools (as before); and 4 and 6 spread egos of one
+   SUMO (``--vector-env egos``: :class:`lanesim.env.vector.LanesimVectorEnv`).
 2. **Training** — :func:`lanesim.agents.dqn.train.train` with the default replay ratio (one
    update of batch 32 every 4 env steps) for ``--steps`` steps after a 500-step
    observing phase, with 1 and 2 envs, the learner inline (``learner_lag = 0``:
    updates between env steps, one env in-process; the default) and in its
    thread (:mod:`lanesim.agents.dqn.pipeline`, ``learner_lag = 8``; envs in worker
    processes); env steps/s
-   and updates/s of the training phase only.
+   and updates/s of the training phase only; and with 4 and 6 spread egos of one SUMO
+   (``vector_env = "egos"``, no worker processes), learner inline.
 
 Each cell is the median of ``--repeats`` runs. Run:
 ``.venv/bin/python benchmarks/bench_train.py [--steps 2000 --collect-steps 600 --repeats 3]``.
@@ -42,7 +44,14 @@ from lanesim.agents.dqn.train import Collector, train
 INPUTS = {"image+sensor": "both", "sensor": "sensor"}
 
 
+#: Spread egos of one SUMO (``--vector-env egos``) measured beside the worker processes:
+#: highway3's 6 km route holds six 900 m traffic windows.
+EGO_COUNTS = (4, 6)
+
+
 def vector_env(cfg: DQNConfig, how: str) -> gym.vector.VectorEnv:
+    if how.endswith("egos, one SUMO"):
+        return make_vector_env(DQNConfig(obs=cfg.obs, vector_env="egos"), int(how.split()[0]))
     if how == "1 in-process":
         return make_vector_env(cfg, 1)
     if how == "2 workers":
@@ -71,12 +80,13 @@ def collect_rate(obs: str, how: str, steps: int, seed: int) -> float:
 
 
 def train_rate(obs: str, num_envs: int, lag: int, steps: int,
-               seed: int) -> tuple[float, float]:
+               seed: int, vector: str = "processes") -> tuple[float, float]:
     """Env steps/s and updates/s of the training phase (observing excluded)."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = DQNConfig(obs=obs, num_envs=num_envs, total_steps=steps + 500,
                         learning_starts=500, buffer_size=20_000, test_episodes=0,
-                        checkpoint_every=10**9, seed=seed, learner_lag=lag)
+                        checkpoint_every=10**9, seed=seed, learner_lag=lag,
+                        vector_env=vector)
         marks: list[tuple[float, int, int]] = []
         train(cfg, Path(tmp), quiet=True, log=lambda *_: None,
               on_step=lambda run: marks.append((time.perf_counter(), run.step,
@@ -105,7 +115,8 @@ def main() -> None:
     print(f"|{'-' * 14}|{'-' * 30}|{'-' * 10}|{'-' * 10}|")
     for inputs, obs in INPUTS.items():
         one = None
-        for how in ("1 in-process", "2 workers", "2 workers, default threads"):
+        for how in ("1 in-process", "2 workers", "2 workers, default threads",
+                    *(f"{k} egos, one SUMO" for k in EGO_COUNTS)):
             rate = median([collect_rate(obs, how, args.collect_steps, seed)
                            for seed in range(1, args.repeats + 1)])
             one = one or rate
@@ -113,20 +124,22 @@ def main() -> None:
     if args.skip_training:
         return
     print(f"\ntraining ({args.steps} steps after 500 observing, 1 update / 4 steps, batch 32)")
-    print(f"| {'inputs':12s} | {'envs':>4s} | {'learner':22s} | {'env steps/s':>11s} | "
+    print(f"| {'inputs':12s} | {'envs':>7s} | {'learner':22s} | {'env steps/s':>11s} | "
           f"{'updates/s':>9s} | {'vs first':>8s} |")
-    print(f"|{'-' * 14}|{'-' * 6}|{'-' * 24}|{'-' * 13}|{'-' * 11}|{'-' * 10}|")
+    print(f"|{'-' * 14}|{'-' * 9}|{'-' * 24}|{'-' * 13}|{'-' * 11}|{'-' * 10}|")
     for inputs, obs in INPUTS.items():
         first = None
-        for num_envs in (1, 2):
-            for lag in (0, MEASURED_LAG):
-                runs = [train_rate(obs, num_envs, lag, args.steps, seed)
-                        for seed in range(1, args.repeats + 1)]
-                sps, ups = median([r[0] for r in runs]), median([r[1] for r in runs])
-                first = first or sps
-                learner = "inline" if lag == 0 else f"thread, lag {lag}"
-                print(f"| {inputs:12s} | {num_envs:4d} | {learner:22s} | {sps:11.0f} | "
-                      f"{ups:9.1f} | {sps / first:7.2f}× |", flush=True)
+        configs = [(n, lag, "processes") for n in (1, 2) for lag in (0, MEASURED_LAG)]
+        configs += [(k, 0, "egos") for k in EGO_COUNTS]
+        for num_envs, lag, vector in configs:
+            runs = [train_rate(obs, num_envs, lag, args.steps, seed, vector)
+                    for seed in range(1, args.repeats + 1)]
+            sps, ups = median([r[0] for r in runs]), median([r[1] for r in runs])
+            first = first or sps
+            learner = "inline" if lag == 0 else f"thread, lag {lag}"
+            envs = f"{num_envs} egos" if vector == "egos" else f"{num_envs:4d}"
+            print(f"| {inputs:12s} | {envs:>7s} | {learner:22s} | {sps:11.0f} | "
+                  f"{ups:9.1f} | {sps / first:7.2f}× |", flush=True)
 
 
 if __name__ == "__main__":

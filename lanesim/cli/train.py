@@ -7,6 +7,8 @@ checkpoint with its saved settings; ``--steps N`` with it sets the steps to have
 trained in all (more or fewer than before; a run already past N is refused).
 Ctrl-C or SIGTERM stops at the step under way, saves the checkpoint and the learning
 curve, and prints the command that continues (exit status 130).
+``--egos N`` trains one network on N egos driving together in the same traffic (each
+ego's transitions in one replay memory; one SUMO, no worker processes).
 ``--init-from CKPT [--freeze-conv]`` starts from another model's weights (transfer
 learning). ``--backend ray --actors N [--address ADDR]``
 trains Ape-X style: N simulation actors on Ray feed one learner (a local Ray
@@ -69,6 +71,10 @@ def add_parser(sub) -> None:
         else:
             hyper.add_argument(*flags, dest=f["name"], type=_FLAG_TYPES[f["type"]], default=None,
                                choices=f["choices"], help=help_text)
+    p.add_argument("--egos", type=positive_int, metavar="N", default=None,
+                   help="multi-agent training: one shared network drives N egos together in "
+                        "the same traffic (each ego's transitions in the one replay memory); "
+                        "short for --num-envs N --vector-env egos --placement together")
     p.add_argument("--preset", choices=("default", "original"), default="default",
                    help="'original': the original design's hyperparameters (flags override them)")
     p.add_argument("--out", type=Path, default=None, help="output folder")
@@ -119,6 +125,15 @@ def main(options: argparse.Namespace) -> int:
         value = getattr(options, f["name"], None)
         if value is not None and f["name"] not in _OWN_FLAGS:
             fields[f["name"]] = value
+    if options.egos is not None:
+        group = {"num_envs": options.egos, "vector_env": "egos", "placement": "together"}
+        clash = [f"--{k.replace('_', '-')} {fields[k]}" for k, v in group.items()
+                 if k in fields and fields[k] != v]
+        if clash:
+            raise LanesimError("--egos", f"means --num-envs {options.egos} --vector-env egos "
+                               f"--placement together, not {', '.join(clash)}",
+                               "give --egos alone, or the three options instead")
+        fields.update(group)
     cfg = original_preset(**fields) if options.preset == "original" else DQNConfig(**fields)
     if options.resume is not None:
         cfg = _resumed_config(options.resume, options.total_steps)

@@ -41,3 +41,37 @@ def test_a_run_that_never_leaves_the_observing_phase_says_so(run_cli, tmp_path):
 
     config = json.loads((out / "config.json").read_text())
     assert config["gamma"] == 0.9 and config["batch_size"] == 8
+
+
+@pytest.mark.sumo
+def test_egos_trains_one_network_on_a_group_and_evaluates_per_ego(run_cli, tmp_path):
+    scenario = short_highway3_scenario(tmp_path, 800, 20, 10)
+    out = tmp_path / "group"
+    result = run_cli("--quiet", "train", scenario, "--egos", "3", "--steps", "120",
+                     "--learning-starts", "60", "--buffer-size", "500", "--batch-size", "8",
+                     "--test-episodes", "0", "--obs", "sensor", "--out", out)
+    assert result.status == 0, result.err
+    import json
+
+    config = json.loads((out / "config.json").read_text())
+    assert (config["num_envs"], config["vector_env"], config["placement"]) == (
+        3, "egos", "together")
+    rows = list(csv.DictReader((out / "training.csv").open()))
+    assert rows  # episodes of the group's egos, in the one log
+    group = tmp_path / "group4.toml"  # the same road with a group of four
+    group.write_text(open(scenario).read() + '[egos]\ncount = 4\nplacement = "together"\n')
+    evaluated = tmp_path / "eval"
+    result = run_cli("--quiet", "run", group, "--agent", f"dqn:{out / 'checkpoint.pt'}",
+                     "--seed", "5", "--out", evaluated)
+    assert result.status == 0, result.err
+    episodes = list(csv.DictReader((evaluated / "episodes.csv").open()))
+    assert [int(r["ego"]) for r in episodes] == [0, 1, 2, 3]
+
+
+def test_egos_with_a_clashing_option_is_one_line(run_cli, tmp_path):
+    result = run_cli("train", "--egos", "3", "--num-envs", "2", "--out", tmp_path / "x")
+    assert result.status == 2
+    assert result.error_line().startswith(
+        "lanesim: error: --egos: means --num-envs 3 --vector-env egos --placement together, "
+        "not --num-envs 2")
+    assert not (tmp_path / "x").exists()
