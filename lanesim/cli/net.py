@@ -24,7 +24,7 @@ from lanesim.cli.common import display_problem, finite_float
 from lanesim.core.atomic import check_output_folder
 from lanesim.core.errors import LanesimError
 from lanesim.sim import roads
-from lanesim.sim.network import Edge, RoadNetwork
+from lanesim.sim.network import Edge, RoadNetwork, check_xml
 from lanesim.sim.sumo import binaries
 
 NET_HELP = "a .net.xml file, a folder holding one, or a bundled road (e.g. highway3)"
@@ -188,6 +188,7 @@ def _info(options: argparse.Namespace) -> int:
 
 def _edit(options: argparse.Namespace) -> int:
     net_path = roads.resolve_net(options.net).resolve()
+    check_xml(net_path)  # netedit reads it with SUMO's parser, which expands entities
     command = shlex.join(binaries.netedit_command(net_path))
     problem = display_problem()
     if problem:

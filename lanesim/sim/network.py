@@ -3,15 +3,14 @@
 A :class:`RoadNetwork` knows the network's edges and lanes (shapes, widths,
 speed limits), the lane boundaries a renderer draws and lane detection is
 scored against, and the drivable routes: every source→sink path of edges a
-passenger car may use, longest first. Nothing here runs SUMO; the file is parsed
-as XML and problems become :class:`~lanesim.core.errors.LanesimError` with the line
-and column of the fault.
+passenger car may use, longest first. Nothing here runs SUMO; the file is first
+read by a parser that refuses DTDs and entities
+(:mod:`lanesim.sim.sumo.untrusted_xml`), and problems become
+:class:`~lanesim.core.errors.LanesimError` with the line and column of the fault.
 """
 
 from __future__ import annotations
 
-import re
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 import sumolib
 
 from lanesim.core.errors import LanesimError
+from lanesim.sim.sumo.untrusted_xml import check_once
 
 #: A route shorter than this is of no use for an episode.
 MIN_USEFUL_ROUTE_M = 500.0
@@ -85,17 +85,9 @@ def offset_polyline(shape: np.ndarray, offset_m: float) -> np.ndarray:
 
 
 def check_xml(path: Path) -> None:
-    """Raise a LanesimError naming line and column if ``path`` is not well-formed XML."""
-    if not path.is_file():
-        raise LanesimError(path, "no such file", "check the path")
-    try:
-        ET.parse(path)
-    except ET.ParseError as err:
-        line, column = err.position
-        # expat ends its message with "line N, column M", already in `where`.
-        message = re.sub(r":? line \d+, column \d+$", "", str(err.msg))
-        raise LanesimError(f"{path}:{line}:{column}", f"malformed XML: {message}",
-                           "fix the XML at that line") from None
+    """Raise a LanesimError naming line and column if ``path`` is not well-formed XML,
+    or if it declares a DTD or entities (refused before SUMO or sumolib reads it)."""
+    check_once(path)
 
 
 class RoadNetwork:

@@ -18,7 +18,13 @@ named by a key over everything that shapes it: SUMO's version, the network's
 and the generated route file's bytes, the step length and the warm-up time. A
 state is trusted only while its record (written after it, atomically) matches
 that key and the state file's sha256; a corrupt, truncated or stale file is
-rebuilt, never loaded.
+rebuilt, never loaded. A state is also XML that SUMO will read, so before it is
+trusted it is read by a parser that refuses DTDs and entities
+(:mod:`lanesim.sim.sumo.untrusted_xml`): a slot whose files were tampered with (a
+DTD, entities, a foreign schema), are not regular files, or whose record is not
+lanesim's JSON is rebuilt with one ``lanesim: warning:`` line on stderr — warm
+states are a cache. Only a folder sitting where a slot's file belongs is refused
+(one line saying how to clear it): lanesim deletes nothing it did not write.
 
 With a traffic window (``lanesim.sim.window``) a state holds only the vehicles in
 and near the window around the ego's start (a ``Trim``): the others are taken
@@ -34,17 +40,24 @@ import hashlib
 import json
 import os
 import re
+import shlex
+import stat
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from lanesim.core.atomic import atomic_path, write_text
-from lanesim.core.errors import LanesimError, SumoError
+from lanesim.core.errors import LanesimError, SumoError, one_line
 from lanesim.core.scenario import Scenario
 from lanesim.sim.sumo import Simulation, SumoConfig, sumo_version
+from lanesim.sim.sumo.untrusted_xml import check_xml_file
 
 #: Bumped when the way states are made changes, so older caches are not reused.
 FORMAT = 1
+#: A record larger than this is not one lanesim wrote (the ghost rows of a trimmed
+#: state on the longest road a network may have are a few MB).
+MAX_RECORD_BYTES = 64 * 2**20
 
 ConfigFor = Callable[[int, Path | None], SumoConfig]
 """(SUMO seed, state to load or None) → the SUMO configuration of an episode."""
@@ -78,7 +91,51 @@ def cache_root() -> Path:
 
 
 def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    with _open_regular(path) as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
+class _NotRegular(OSError):
+    """Something other than a regular file where a file is expected."""
+
+
+def _open_regular(path: Path):
+    """``path`` opened for reading, refusing anything but a regular file (a FIFO put
+    there must not hang the read: O_NONBLOCK)."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    handle = os.fdopen(fd, "rb")
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        handle.close()
+        raise _NotRegular(f"{path} is not a regular file")
+    return handle
+
+
+@dataclass(frozen=True)
+class _Distrust:
+    """Why a slot's files are not trusted; ``loud``: say so (tampered or damaged),
+    else rebuild quietly (missing, stale, or a build that did not finish)."""
+
+    path: Path | str
+    what: str
+    loud: bool = True
+
+
+def _folder_in_the_way(path: Path) -> LanesimError:
+    return LanesimError(path, "is a folder where lanesim keeps a warm state, so the slot "
+                        "cannot be rebuilt", f"remove it with 'rm -r {shlex.quote(str(path))}', "
+                        "or set LANESIM_CACHE to another folder")
+
+
+def _kind(path: Path) -> str:
+    """'missing', 'regular' or 'other' for what ``path`` names (a link is 'other');
+    a folder is refused (:func:`_folder_in_the_way`)."""
+    try:
+        mode = path.lstat().st_mode
+    except FileNotFoundError:
+        return "missing"
+    if stat.S_ISDIR(mode):
+        raise _folder_in_the_way(path)
+    return "regular" if stat.S_ISREG(mode) else "other"
 
 
 class WarmStates:
@@ -121,24 +178,69 @@ class WarmStates:
         return self.folder / f"slot{slot:04d}.json"
 
     def is_valid(self, slot: int) -> bool:
-        """Does slot hold a state made by this recipe, byte for byte as recorded?"""
+        """Does slot hold a state made by this recipe, byte for byte as recorded, and
+        free of DTDs and entities? (A folder in the slot's place raises LanesimError.)"""
+        return self._distrust(slot) is None
+
+    def _distrust(self, slot: int) -> _Distrust | None:
+        """None if slot can be handed to SUMO, else why not."""
         state, record = self.state_path(slot), self._record_path(slot)
+        kinds = {path: _kind(path) for path in (state, record)}
+        for path, kind in kinds.items():
+            if kind == "missing":
+                return _Distrust(path, "missing", loud=False)
+            if kind == "other":
+                return _Distrust(path, "is not a regular file")
+        info = state.stat()
+        seen = (info.st_mtime_ns, info.st_size)
+        trusted = self._trusted.get(slot)
+        if trusted is not None and trusted[0] == seen:
+            return None
         try:
-            stat = state.stat()
-            seen = (stat.st_mtime_ns, stat.st_size)
-            trusted = self._trusted.get(slot)
-            if trusted is not None and trusted[0] == seen:
-                return True
-            meta = json.loads(record.read_text(encoding="utf-8"))
-            ok = (isinstance(meta, dict) and meta.get("recipe") == self.recipe
-                  and meta.get("slot") == slot and meta.get("sha256") == _sha256(state))
-            ghosts = _ghosts(meta) if ok and self.trim is not None else None
-            ok = ok and (self.trim is None or ghosts is not None)
-        except (OSError, ValueError):
+            if record.stat().st_size > MAX_RECORD_BYTES:
+                return _Distrust(record, f"is larger than {MAX_RECORD_BYTES:,} bytes, "
+                                 "more than any record lanesim writes")
+            with _open_regular(record) as handle:
+                meta = json.loads(handle.read().decode("utf-8"))
+        except _NotRegular:
+            return _Distrust(record, "is not a regular file")
+        except OSError as err:
+            return _Distrust(record, f"cannot be read: {err.strerror or err}")
+        except (ValueError, RecursionError) as err:  # not JSON, not UTF-8, nested too deep
+            reason = "nested too deep" if isinstance(err, RecursionError) else "not JSON"
+            return _Distrust(record, f"is not a warm-state record ({reason})")
+        if not isinstance(meta, dict):
+            return _Distrust(record, "is not a warm-state record (not a JSON object)")
+        try:
+            matches = (meta.get("recipe") == self.recipe and meta.get("slot") == slot
+                       and meta.get("sha256") == _sha256(state))
+        except RecursionError:
+            return _Distrust(record, "is not a warm-state record (nested too deep)")
+        except OSError as err:
+            return _Distrust(state, f"cannot be read: {err.strerror or err}")
+        if not matches:
+            return _Distrust(state, "does not match its record", loud=False)
+        ghosts = _ghosts(meta) if self.trim is not None else None
+        if self.trim is not None and ghosts is None:
+            return _Distrust(record, "holds ghost rows that are not well formed")
+        try:
+            check_xml_file(state)  # SUMO reads it next: no DTD, no entities
+        except LanesimError as err:
+            return _Distrust(err.where, err.what)
+        self._trusted[slot] = (seen, ghosts)
+        return None
+
+    def _make_sure(self, sim: Simulation, slot: int) -> bool:
+        """Build slot unless it is trusted (saying why when it was damaged); True if built."""
+        distrust = self._distrust(slot)
+        if distrust is None:
             return False
-        if ok:
-            self._trusted[slot] = (seen, ghosts)
-        return ok
+        if distrust.loud:
+            sys.stderr.write(f"lanesim: warning: {one_line(distrust.path)}: "
+                             f"{one_line(distrust.what)}; rebuilding this warm state "
+                             "(a cache)\n")
+        self.build(sim, slot)
+        return True
 
     def build(self, sim: Simulation, slot: int) -> Path:
         """Simulate slot's warm-up (SUMO seed = slot) and save it; return the state file."""
@@ -149,6 +251,8 @@ class WarmStates:
             raise LanesimError(str(self.folder), f"cannot create the warm-state cache: "
                                f"{err.strerror or err}",
                                "set LANESIM_CACHE to a folder you can write to") from None
+        for path in (self.state_path(slot), self._record_path(slot)):
+            _kind(path)  # a folder in the way is refused before any work
         sim.start(self.config_for(slot, None))
         sim.advance(round(self.scenario.traffic.warmup_s / self.scenario.step_length_s))
         record: dict = {"recipe": self.recipe, "slot": slot}
@@ -167,8 +271,7 @@ class WarmStates:
         state; returns the vehicles a trimmed state left out (None without a trim)."""
         slot = self.slot(seed)
         state = self.state_path(slot)
-        if not self.is_valid(slot):
-            self.build(sim, slot)
+        self._make_sure(sim, slot)
         try:
             sim.start(self.config_for(seed, state))
         except SumoError:
@@ -195,9 +298,7 @@ class WarmStates:
                  else list(range(self.pool)))
         built = 0
         for slot in slots:
-            if not self.is_valid(slot):
-                self.build(sim, slot)
-                built += 1
+            built += self._make_sure(sim, slot)
         return len(slots), built
 
 

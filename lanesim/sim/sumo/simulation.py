@@ -33,6 +33,7 @@ from lanesim.sim.sumo.binaries import binary
 from lanesim.sim.sumo.config import SumoConfig
 from lanesim.sim.sumo.traci_link import close_quietly, connect_traci
 from lanesim.sim.sumo.types import Collision, EgoState, Neighbours, Snapshot
+from lanesim.sim.sumo.untrusted_xml import check_once
 
 Backend = Literal["auto", "libsumo", "traci"]
 BACKENDS: tuple[str, ...] = ("auto", "libsumo", "traci")
@@ -123,7 +124,15 @@ class Simulation:
         return self._api is not None
 
     def start(self, config: SumoConfig) -> None:
-        """Start SUMO, or reload the running one with a new configuration."""
+        """Start SUMO, or reload the running one with a new configuration.
+
+        Its input files are read first by a parser that refuses DTDs and entities
+        (:mod:`~lanesim.sim.sumo.untrusted_xml`; once per file version), on either
+        backend: SUMO's own parser would expand them."""
+        inputs = (config.net_file, *config.route_files,
+                  *((config.load_state,) if config.load_state else ()))
+        for path in inputs:
+            check_once(path)
         self._ego_id, self._egos = None, []
         self._shape_cache = {}  # vehicle ids may stand for other vehicles in a new run
         if self._api is not None:

@@ -59,6 +59,14 @@ def connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
             time.sleep(0.02)
             continue
         _open[id(connection)] = (connection, process, os.getpid())
+        # SUMO takes the connection before it has read its inputs; one that then fails
+        # (a state it refuses) would show only at the next command: ask now, so a
+        # start fails where it should.
+        try:
+            connection.getVersion()
+        except Exception:
+            close_quietly(connection)
+            raise
         return connection
 
 
