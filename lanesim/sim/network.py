@@ -7,10 +7,13 @@ passenger car may use, longest first. Nothing here runs SUMO; the file is first
 read by a parser that refuses DTDs and entities
 (:mod:`lanesim.sim.sumo.untrusted_xml`), and problems become
 :class:`~lanesim.core.errors.LanesimError` with the line and column of the fault.
+A network whose edges or routes are absurdly long (:data:`MAX_ROAD_LENGTH_M`) is
+refused, since the work lanesim does per road grows with its length.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -25,6 +28,11 @@ from lanesim.sim.sumo.untrusted_xml import check_once
 MIN_USEFUL_ROUTE_M = 500.0
 #: Route enumeration stops after this many paths (large city networks).
 MAX_ROUTES = 2000
+#: No edge and no route may be longer: 200 km is two hours at motorway speed, far
+#: beyond any episode, while the work done per road (its drawing, its routes, the
+#: traffic along them) grows with its length (a 2,000 km road took minutes to set up
+#: a 10 s episode).
+MAX_ROAD_LENGTH_M = 200_000.0
 
 
 @dataclass(frozen=True)
@@ -90,6 +98,17 @@ def check_xml(path: Path) -> None:
     check_once(path)
 
 
+def _polyline_length_m(shape: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(shape, axis=0), axis=1).sum()) if len(shape) > 1 else 0.0
+
+
+def _too_long(where: Path, what: str, length_m: float) -> LanesimError:
+    shown = f"{length_m / 1000:,.0f} km" if math.isfinite(length_m) else f"{length_m} m"
+    return LanesimError(where, f"{what} is {shown} long; lanesim takes roads of at most "
+                        f"{MAX_ROAD_LENGTH_M / 1000:.0f} km, two hours at motorway speed and "
+                        "far beyond any episode", "cut the network to the part the ego drives")
+
+
 class RoadNetwork:
     """A SUMO ``.net.xml`` as geometry plus the routes that can be driven on it."""
 
@@ -119,6 +138,10 @@ class RoadNetwork:
                 )
                 for lane in sumo_edge.getLanes()
             )
+            for lane in lanes:
+                length_m = max(lane.length_m, _polyline_length_m(lane.shape))
+                if not length_m <= MAX_ROAD_LENGTH_M:  # NaN too
+                    raise _too_long(self.path, f"lane '{lane.id}'", length_m)
             if internal:
                 self.internal_lanes.extend(lanes)
                 continue
@@ -186,6 +209,10 @@ class RoadNetwork:
         for source in sources:
             walk([source])
         found.sort(key=lambda r: (-self.route_length_m(r), r))
+        if found and not self.route_length_m(found[0]) <= MAX_ROAD_LENGTH_M:
+            route = found[0]
+            raise _too_long(self.path, f"the route from edge '{route[0]}' to '{route[-1]}' "
+                            f"({len(route)} edges)", self.route_length_m(route))
         return found
 
     def route_length_m(self, route: tuple[str, ...]) -> float:

@@ -25,6 +25,7 @@ from pathlib import Path
 import pytest
 
 from lanesim.core.bundled import bundled_net_path
+from lanesim.core.errors import LanesimError
 from lanesim.env import LanesimEnv
 from lanesim.sim.sumo.untrusted_xml import UnsafeXmlError, check_xml_file
 
@@ -331,3 +332,77 @@ def test_lanesim_warm_rebuilds_a_crafted_state_with_one_warning(tmp_path, monkey
     assert again.out.splitlines()[2].split()[1:3] == ["1", "0"]
     assert not fifo.opened
 
+
+# --------------------------------------------------------------------------- absurd lengths
+
+
+def _road_xml(nodes_x_m: list[float], length_attr: str = "") -> tuple[str, str]:
+    """Inner plain XML (nodes, edges) of a straight 3-lane road through ``nodes_x_m``."""
+    nodes = "".join(f'<node id="n{i}" x="{x:g}" y="0"/>' for i, x in enumerate(nodes_x_m))
+    edges = "".join(f'<edge id="e{i}" from="n{i}" to="n{i + 1}" numLanes="3" speed="30"'
+                    f"{length_attr}/>" for i in range(len(nodes_x_m) - 1))
+    return nodes, edges
+
+
+@pytest.fixture(scope="module")
+def long_roads(tmp_path_factory) -> dict[str, Path]:
+    """Built networks: a 2,000 km edge, a 1 km edge that says it is 1.4e12 m long, a
+    route of two 150 km edges, and a 150 km road (long, but allowed)."""
+    from tests.roads import build_road
+
+    root = tmp_path_factory.mktemp("long")
+    return {name: build_road(root / name, "r", *_road_xml(xs, attr))
+            for name, xs, attr in [("2000km", [0, 2e6], ""),
+                                   ("1.4e12", [0, 1000], ' length="1.4e12"'),
+                                   ("300km", [0, 1.5e5, 3e5], ""), ("150km", [0, 1.5e5], "")]}
+
+
+LONG = [("2000km", "lane 'e0_0' is 2,000 km long"),
+        ("1.4e12", "lane 'e0_0' is 1,400,000,000 km long"),
+        ("300km", "the route from edge 'e0' to 'e1' (2 edges) is 300 km long")]
+
+
+@pytest.mark.sumo
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("road, said", LONG)
+def test_net_check_refuses_absurd_edge_and_route_lengths(long_roads, run_cli, road, said):
+    line = run_cli("net", "check", long_roads[road]).error_line()
+    assert said in line and "at most 200 km" in line, line
+
+
+@pytest.mark.sumo
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("road, said", LONG)
+def test_a_scenario_on_an_absurdly_long_road_is_refused_at_load(long_roads, tmp_path, run_cli,
+                                                               road, said):
+    scenario = tmp_path / "long.toml"
+    scenario.write_text(f'[network]\npath = "{long_roads[road]}"\n')
+    out = tmp_path / "out"
+    started = time.monotonic()
+    line = run_cli("--quiet", "run", scenario, "--out", out).error_line()
+    assert said in line and "at most 200 km" in line, line
+    assert time.monotonic() - started < 30  # refused at load, not after minutes of episode
+    assert not out.exists()
+    with pytest.raises(LanesimError, match="at most 200 km"):
+        LanesimEnv(scenario)
+
+
+@pytest.mark.sumo
+@pytest.mark.timeout(120)
+def test_net_build_refuses_an_absurd_road_and_leaves_no_network(tmp_path, run_cli):
+    folder = tmp_path / "r"
+    folder.mkdir()
+    nodes, edges = _road_xml([0, 1000], ' length="1.4e12"')
+    (folder / "r.nod.xml").write_text(f"<nodes>{nodes}</nodes>")
+    (folder / "r.edg.xml").write_text(f"<edges>{edges}</edges>")
+    line = run_cli("net", "build", folder).error_line()
+    assert f"{folder / 'r.net.xml'}: lane 'e0_0' is 1,400,000,000 km long" in line, line
+    assert sorted(p.name for p in folder.iterdir()) == ["r.edg.xml", "r.nod.xml"]
+
+
+@pytest.mark.sumo
+@pytest.mark.timeout(120)
+def test_a_long_road_within_the_limit_passes_net_check(long_roads, run_cli):
+    result = run_cli("net", "check", long_roads["150km"])
+    assert result.status == 0, result.err
+    assert "usable route of 150000 m" in result.out

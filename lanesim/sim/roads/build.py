@@ -168,9 +168,19 @@ def build(target: str | Path, force: bool = False) -> BuildResult:
         except SumoError as err:
             raise _connections_hint(err, sources, scratch_dir, net_path.name) from None
         built_with = _unstamp(scratch_dir / net_path.name)
+        _check_drivable(scratch_dir / net_path.name, net_path)
         os.replace(scratch_dir / net_path.name, net_path)
     _write_record(folder, net_path, sources, built_with)
     return BuildResult(net_path, rebuilt=True)
+
+
+def _check_drivable(built: Path, net_path: Path) -> None:
+    """Refuse a network lanesim will not drive on (an edge or a route too long) before
+    it replaces the old one, naming the file it would have become."""
+    try:
+        _ = RoadNetwork(built).routes  # loading checks the edges, enumerating the routes
+    except LanesimError as err:
+        raise LanesimError(net_path, err.what, err.hint) from None
 
 
 def _connections_hint(err: SumoError, sources: dict[str, Path], scratch_dir: Path,
