@@ -138,3 +138,21 @@ def test_an_env_rebuilds_a_broken_record_and_drives_the_same_episode(warmed, run
         assert kpi_row(env, 0) == expected  # trusted now: no second warning
     (line,) = capsys.readouterr().err.splitlines()
     assert "is not a warm-state record" in line
+
+
+def test_a_state_sumo_refuses_is_rebuilt_with_traci(warmed):
+    """Well-formed XML, a record that matches, but an attribute SUMO's schema does not
+    know: the SUMO process TraCI starts refuses it (libsumo loads it). The refusal used
+    to show only at the first command after the start, so the slot was never rebuilt."""
+    backend = "traci"
+    scenario, state, record = warmed
+    with LanesimEnv(scenario, ego_driver="sumo", backend=backend) as env:
+        expected = kpi_row(env, 0)
+    good = state.read_text()
+    state.write_text(good.replace("<vehicle ", '<vehicle bogus="1" ', 1))
+    meta = json.loads(record.read_text())
+    meta["sha256"] = warm_states._sha256(state)
+    record.write_text(json.dumps(meta))
+    with LanesimEnv(scenario, ego_driver="sumo", backend=backend) as env:
+        assert kpi_row(env, 0) == expected
+    assert 'bogus="1"' not in state.read_text()
