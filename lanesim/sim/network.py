@@ -167,6 +167,9 @@ class RoadNetwork:
         margin = max(lane.width_m for e in self.edges.values() for lane in e.lanes)
         (xmin, ymin), (xmax, ymax) = points.min(axis=0) - margin, points.max(axis=0) + margin
         self.bounds = (float(xmin), float(ymin), float(xmax), float(ymax))
+        # Enumerated now (nearly every use needs them), so that a route too long is
+        # refused when the network loads, before anything is drawn or simulated on it.
+        _ = self.routes
 
     @property
     def name(self) -> str:

@@ -178,7 +178,7 @@ def _check_drivable(built: Path, net_path: Path) -> None:
     """Refuse a network lanesim will not drive on (an edge or a route too long) before
     it replaces the old one, naming the file it would have become."""
     try:
-        _ = RoadNetwork(built).routes  # loading checks the edges, enumerating the routes
+        RoadNetwork(built)  # which refuses edges and routes too long
     except LanesimError as err:
         raise LanesimError(net_path, err.what, err.hint) from None
 
