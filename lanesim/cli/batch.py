@@ -59,7 +59,9 @@ def add_parser(sub) -> None:
                    help="worker processes / Ray actors (default: one per CPU)")
     p.add_argument("--out", type=Path, help="output folder (overrides the spec's 'out')")
     p.add_argument("--force", action="store_true",
-                   help="run into a folder whose manifest holds a different spec")
+                   help="run into a folder whose manifest holds a different spec, or rows "
+                   "read from scenario, network or checkpoint files that changed since "
+                   "(mixes the two)")
     p.add_argument("--scenarios", nargs="+", metavar="SCENARIO",
                    help="override the spec's scenarios")
     p.add_argument("--agents", nargs="+", metavar="AGENT", help="override the spec's agents")

@@ -129,7 +129,10 @@ def _run_locked(options: argparse.Namespace, backend: str, command: str) -> tupl
             if folder.record is None:
                 raise  # nothing was written: the plain error
             raise stopped(err, command, folder.log, refused) from None
-        except BaseException:
+        except Exception as err:
+            folder.close("failed", LanesimError(command, f"{type(err).__name__}: {err}"))
+            raise
+        except BaseException:  # Ctrl-C, SIGTERM
             folder.close("interrupted")
             raise
         folder.close("complete")

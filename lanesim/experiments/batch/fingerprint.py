@@ -14,7 +14,6 @@ never end up under one label.
 
 from __future__ import annotations
 
-import hashlib
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -68,14 +67,6 @@ def input_files(scenarios: Iterable[tuple[str, str, dict]],
     return files
 
 
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def _stat_key(path: Path) -> tuple | None:
     try:
         st = os.stat(path)
@@ -99,8 +90,10 @@ class Inputs:
         known = self._known.get(path)
         if known and known[0] == key:
             return known[1]
+        from lanesim.sim.roads import sha256_file
+
         try:
-            sha = sha256_of(path)
+            sha = sha256_file(path)
         except OSError:
             return None
         # Only a file that did not move while it was read is remembered by its stat.

@@ -221,7 +221,11 @@ def run_batch(spec: BatchSpec, backend: str = "local", workers: int | None = Non
             except LanesimError as err:  # a changed input file, a full disk: it stops
                 refused = _close_manifest(out, record, result, started, "failed", err)
                 raise stopped(err, "batch", log, refused) from None
-            except BaseException:
+            except Exception as err:
+                _close_manifest(out, record, result, started, "failed",
+                                LanesimError("batch", f"{type(err).__name__}: {err}"))
+                raise
+            except BaseException:  # Ctrl-C, SIGTERM
                 _close_manifest(out, record, result, started, "interrupted")
                 raise
             _close_manifest(out, record, result, started,
