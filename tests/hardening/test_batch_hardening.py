@@ -64,18 +64,18 @@ def test_a_stuck_episode_times_out_and_the_batch_goes_on(tmp_path, run_cli, stuc
     spec = write_spec(tmp_path / "stuck.toml", scenarios=["highway3/light"],
                       agents=["sumo", SLEEPER], seeds=[0, 1])
     out = tmp_path / "out"
-    # The limit covers env set-up too; 15 s leaves the normal tiny episodes room on a
+    # The limit covers env set-up too; 40 s leaves the normal tiny episodes room on a
     # busy machine, while the stuck one would never end.
     result = run_cli("batch", spec, "--backend", backend, "--workers", "2",
-                     "--episode-timeout", "15", "--out", out)
+                     "--episode-timeout", "40", "--out", out)
     assert result.status == 1, result.err
-    assert f"{SLEEPER} / seed 1 / episode 0: timed out after 15 s" in result.err
+    assert f"{SLEEPER} / seed 1 / episode 0: timed out after 40 s" in result.err
     rows = read_rows(out)
     assert keys_of(rows) == sorted(("highway3/light", a, s, 0) for a in ("sumo", SLEEPER)
                                    for s in (0, 1))
     errors = rows[rows["reason"] == "error"]
     assert list(zip(errors["agent"], errors["seed"], strict=True)) == [(SLEEPER, 1)]
-    assert errors["message"].iloc[0].startswith("timed out after 15 s")
+    assert errors["message"].iloc[0].startswith("timed out after 40 s")
     # Not retried: a second try would hang the same way.
     assert (out / "errors.log").read_text().count("timed out") == 1
     assert len(list(stuck_on_path.iterdir())) == 1

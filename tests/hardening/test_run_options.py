@@ -44,21 +44,22 @@ def test_a_timed_out_episode_is_said_to_have_run_once(tmp_path, run_cli, policie
     spec = write_spec(tmp_path / "spec.toml", scenarios=["highway3/light"],
                       agents=[SLEEPER, RAISER], seeds=[0, 1])
     out = tmp_path / "out"
-    # 15 s covers a normal tiny episode's set-up on a busy machine; the stuck one never ends.
-    result = run_cli("--quiet", "batch", spec, "--workers", "2", "--episode-timeout", "15",
+    # 40 s covers a normal tiny episode's set-up on a busy machine (at load 7, with Ray,
+    # 15 s did not); the stuck one never ends.
+    result = run_cli("--quiet", "batch", spec, "--workers", "2", "--episode-timeout", "40",
                      "--out", out)
     assert result.status == 1
     lines = result.err.strip().splitlines()
     assert lines[0] == (f"lanesim: 1 episode failed 2 times, 1 episode failed once and was "
                         f"not retried (rows with reason=error; details in {out / 'errors.log'}):")
-    assert f"  highway3/light / {SLEEPER} / seed 1 / episode 0: timed out after 15 s (the " \
+    assert f"  highway3/light / {SLEEPER} / seed 1 / episode 0: timed out after 40 s (the " \
            "episode was killed with its worker) (ran once, not retried: an episode past its " \
            "time limit is not run again)" in lines
     assert any(line.startswith(f"  highway3/light / {RAISER} / seed 1 / episode 0: "
                                "RuntimeError") and "not retried" not in line for line in lines)
     log = (out / "errors.log").read_text()
     assert log.count(f"{SLEEPER} / seed 1 / episode 0, attempt 1, not retried (an episode "
-                     "past its time limit is not run again): timed out after 15 s") == 1
+                     "past its time limit is not run again): timed out after 40 s") == 1
     assert f"{SLEEPER} / seed 1 / episode 0, attempt 2" not in log
     assert log.count(f"{RAISER} / seed 1 / episode 0, attempt 2 of 2") == 1
     assert len(list(policies_on_path.iterdir())) == 1  # the stuck episode started once
