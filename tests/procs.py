@@ -5,17 +5,24 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def children(pid: int) -> list[int]:
-    """The direct children of ``pid``."""
-    found = []
+def _processes():
+    """(pid, the fields of /proc/PID/stat after the command) of every process."""
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
         except OSError:
             continue
-        if int(fields[1]) == pid:
-            found.append(int(stat.parent.name))
-    return found
+        yield int(stat.parent.name), fields
+
+
+def children(pid: int) -> list[int]:
+    """The direct children of ``pid``."""
+    return [p for p, fields in _processes() if int(fields[1]) == pid]
+
+
+def group_alive(pgid: int) -> list[int]:
+    """Processes of process group ``pgid`` still running (zombies aside)."""
+    return [p for p, fields in _processes() if int(fields[2]) == pgid and fields[0] != "Z"]
 
 
 def descendants(pid: int) -> list[int]:

@@ -177,43 +177,50 @@ class RaySensor:
                     k += 1
         return out
 
-    def _faces_many(self, nb: dict, owner: np.ndarray, ox: np.ndarray, oy: np.ndarray,
-                    sin: np.ndarray, cos: np.ndarray, egos: int):
-        """:meth:`_vehicle_faces` for the vehicles of many egos at once (``owner``: each
-        vehicle's ego); the faces sorted by ego, their egos, and which egos are inside
-        a vehicle."""
+    def _faces_many(self, nb: dict, owner: np.ndarray | None, ox, oy, sin, cos, egos: int):
+        """Ego-frame faces of the vehicles of one or many egos (``owner``: each vehicle's
+        ego, the egos' centres and heading sin/cos as arrays; None: one ego, as floats)
+        that are in range and face their ego: the faces' starts and edge vectors, sorted
+        by ego, each face's ego (None for one ego), and which egos are inside a vehicle."""
+        if owner is not None:  # each vehicle's own ego's values (the same arithmetic)
+            ox, oy, sin, cos = ox[owner], oy[owner], sin[owner], cos[owner]
         angle = np.radians(nb["angle_deg"])
         v_sin, v_cos = np.sin(angle), np.cos(angle)
         half_len = nb["length_m"] * 0.5
         half_wid = nb["width_m"] * 0.5
         front = nb["front_xy_m"]
-        rel_x = front[:, 0] - v_sin * half_len - ox[owner]
-        rel_y = front[:, 1] - v_cos * half_len - oy[owner]
+        # Vehicle centres relative to their ego's centre, world frame.
+        rel_x = front[:, 0] - v_sin * half_len - ox
+        rel_y = front[:, 1] - v_cos * half_len - oy
+        # The ego's centre in each vehicle's own axes (along its heading, to its right).
         along = -(rel_x * v_sin + rel_y * v_cos)
         across = -(rel_x * v_cos - rel_y * v_sin)
         hit = (np.abs(along) <= half_len) & (np.abs(across) <= half_wid)
-        inside = np.bincount(owner[hit], minlength=egos) > 0
+        inside = (np.array([hit.any()]) if owner is None
+                  else np.bincount(owner[hit], minlength=egos) > 0)
         n = len(angle)
+        # Face k (front, right, rear, left) is seen when the ego is beyond its line.
         seen = np.empty((n, 4), dtype=bool)
         seen[:, 0] = along > half_len
         seen[:, 1] = across > half_wid
         seen[:, 2] = along < -half_len
         seen[:, 3] = across < -half_wid
         seen &= (np.hypot(rel_x, rel_y) <= self.range_m + half_len + half_wid)[:, None]
-        c, s = cos[owner], sin[owner]
+        # Centres and vehicle axes in the ego frame (x right, y ahead).
         centre = np.empty((n, 1, 2))
-        centre[:, 0, 0] = rel_x * c - rel_y * s
-        centre[:, 0, 1] = rel_x * s + rel_y * c
-        rel_sin = v_sin * c - v_cos * s
-        rel_cos = v_cos * c + v_sin * s
-        axes = np.empty((n, 2, 2))
+        centre[:, 0, 0] = rel_x * cos - rel_y * sin
+        centre[:, 0, 1] = rel_x * sin + rel_y * cos
+        rel_sin = v_sin * cos - v_cos * sin  # sin(vehicle angle - ego angle)
+        rel_cos = v_cos * cos + v_sin * sin
+        axes = np.empty((n, 2, 2))  # [:, 0] = ahead · half length, [:, 1] = right · half width
         axes[:, 0, 0], axes[:, 0, 1] = rel_sin * half_len, rel_cos * half_len
         axes[:, 1, 0], axes[:, 1, 1] = rel_cos * half_wid, -rel_sin * half_wid
+        # Corners front-left, front-right, rear-right, rear-left; face k runs k → k+1.
         corners = centre + (_AHEAD_SIGNS * axes[:, None, 0, :]
                             + _RIGHT_SIGNS * axes[:, None, 1, :])
         starts = corners[seen]
         ends = corners[:, _NEXT_CORNER][seen]
-        seg_owner = np.broadcast_to(owner[:, None], seen.shape)[seen]
+        seg_owner = None if owner is None else np.broadcast_to(owner[:, None], seen.shape)[seen]
         return starts, ends - starts, seg_owner, inside
 
     def _cast(self, a: np.ndarray, e: np.ndarray, groups: np.ndarray | None = None) -> np.ndarray:
@@ -244,42 +251,9 @@ class RaySensor:
     def _vehicle_faces(self, nb: Neighbours, ox: float, oy: float, sin: float,
                        cos: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Ego-frame faces of vehicles in range that face the ego; None if it is inside one."""
-        angle = np.radians(np.asarray(nb.angle_deg, dtype=float))
-        v_sin, v_cos = np.sin(angle), np.cos(angle)
-        half_len = np.asarray(nb.length_m, dtype=float) * 0.5
-        half_wid = np.asarray(nb.width_m, dtype=float) * 0.5
-        front = np.asarray(nb.front_xy_m, dtype=float)
-        # Vehicle centres relative to the ego's centre, world frame.
-        rel_x = front[:, 0] - v_sin * half_len - ox
-        rel_y = front[:, 1] - v_cos * half_len - oy
-        # The ego's centre in each vehicle's own axes (along its heading, to its right).
-        along = -(rel_x * v_sin + rel_y * v_cos)
-        across = -(rel_x * v_cos - rel_y * v_sin)
-        if np.any((np.abs(along) <= half_len) & (np.abs(across) <= half_wid)):
-            return None
-        n = len(angle)
-        # Face k (front, right, rear, left) is seen when the ego is beyond its line.
-        seen = np.empty((n, 4), dtype=bool)
-        seen[:, 0] = along > half_len
-        seen[:, 1] = across > half_wid
-        seen[:, 2] = along < -half_len
-        seen[:, 3] = across < -half_wid
-        seen &= (np.hypot(rel_x, rel_y) <= self.range_m + half_len + half_wid)[:, None]
-        # Centres and vehicle axes in the ego frame (x right, y ahead).
-        centre = np.empty((n, 1, 2))
-        centre[:, 0, 0] = rel_x * cos - rel_y * sin
-        centre[:, 0, 1] = rel_x * sin + rel_y * cos
-        rel_sin = v_sin * cos - v_cos * sin  # sin(vehicle angle - ego angle)
-        rel_cos = v_cos * cos + v_sin * sin
-        axes = np.empty((n, 2, 2))  # [:, 0] = ahead · half length, [:, 1] = right · half width
-        axes[:, 0, 0], axes[:, 0, 1] = rel_sin * half_len, rel_cos * half_len
-        axes[:, 1, 0], axes[:, 1, 1] = rel_cos * half_wid, -rel_sin * half_wid
-        # Corners front-left, front-right, rear-right, rear-left; face k runs k → k+1.
-        corners = centre + (_AHEAD_SIGNS * axes[:, None, 0, :]
-                            + _RIGHT_SIGNS * axes[:, None, 1, :])
-        starts = corners[seen]
-        ends = corners[:, _NEXT_CORNER][seen]
-        return starts, ends - starts
+        starts, edges, _, inside = self._faces_many(_neighbour_arrays(nb), None, ox, oy,
+                                                    sin, cos, 1)
+        return None if inside[0] else (starts, edges)
 
     def _edge_candidates(self, ox: float, oy: float) -> tuple[np.ndarray, np.ndarray]:
         """Road-edge segments that can be within range of any point of the ego's grid cell."""
@@ -298,15 +272,18 @@ class RaySensor:
         return found
 
 
+def _neighbour_arrays(nb: Neighbours) -> dict[str, np.ndarray]:
+    """The arrays :meth:`RaySensor._faces_many` needs, of one ego's neighbours."""
+    return {"angle_deg": np.asarray(nb.angle_deg, dtype=float),
+            "length_m": np.asarray(nb.length_m, dtype=float),
+            "width_m": np.asarray(nb.width_m, dtype=float),
+            "front_xy_m": np.asarray(nb.front_xy_m, dtype=float).reshape(-1, 2)}
+
+
 def _concat_neighbours(groups: list[Neighbours]) -> dict[str, np.ndarray]:
-    """The arrays :meth:`RaySensor._faces_many` needs, of several egos' neighbours."""
-    return {
-        "angle_deg": np.concatenate([np.asarray(g.angle_deg, dtype=float) for g in groups]),
-        "length_m": np.concatenate([np.asarray(g.length_m, dtype=float) for g in groups]),
-        "width_m": np.concatenate([np.asarray(g.width_m, dtype=float) for g in groups]),
-        "front_xy_m": np.concatenate([np.asarray(g.front_xy_m, dtype=float).reshape(-1, 2)
-                                      for g in groups]),
-    }
+    """:func:`_neighbour_arrays` of several egos' neighbours, one after the other."""
+    parts = [_neighbour_arrays(g) for g in groups]
+    return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
 
 def _rotate(xy: np.ndarray, sin: float, cos: float) -> np.ndarray:

@@ -12,30 +12,13 @@ import os
 import time
 from pathlib import Path
 
+# The same folder is on PYTHONPATH for both: an idle policy and the marker files.
+from stuck_agents import _mark, _Policy  # noqa: F401  (re-used by the policies below)
+
 from lanesim.core.seeds import episode_seed
-from lanesim.env.actions import Action
 
 #: The (seed, episode) whose reset waits or fills the disk.
 SEED, EPISODE = 1, 0
-
-
-def _mark(name: str) -> None:
-    folder = os.environ.get("LANESIM_TEST_MARKERS")
-    if folder:
-        (Path(folder) / f"{name}-{os.getpid()}").touch()
-
-
-class _Policy:
-    ego_driver = "agent"
-
-    def __init__(self, observation_space=None) -> None:
-        self.seed = None
-
-    def reset(self, seed=None) -> None:
-        self.seed = seed
-
-    def act(self, obs, info=None) -> int:
-        return int(Action.IDLE)
 
 
 def _chosen(seed) -> bool:

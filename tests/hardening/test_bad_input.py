@@ -16,6 +16,7 @@ import pytest
 
 from lanesim.core.errors import SumoError
 from tests.experiments.batch.batch_helpers import write_spec
+from tests.refusals import refused
 
 SCENARIO = """[network]
 name = "highway3"
@@ -35,14 +36,6 @@ def scenario(folder: Path, density="300", max_speed="30.0", start_lane="0") -> P
     path.write_text(SCENARIO.format(density=density, max_speed=max_speed,
                                     start_lane=start_lane))
     return path
-
-
-def refused(result, *fragments: str) -> str:
-    assert result.status == 2, (result.out, result.err)
-    line = result.error_line()
-    for fragment in fragments:
-        assert fragment in line, line
-    return line
 
 
 # -- nan and inf are bad values wherever a float is read -------------------------

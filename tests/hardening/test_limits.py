@@ -23,15 +23,7 @@ from lanesim.core import config
 from lanesim.core.scenario import MAX_GRID_OBSERVATION_BYTES
 from lanesim.core.seeds import MAX_EPISODES_PER_SEED, episode_seed
 from lanesim.experiments.batch.spec import MAX_SEED
-
-
-def refused(result, *fragments: str) -> str:
-    assert result.status == 2, (result.out, result.err)
-    line = result.error_line()
-    for fragment in fragments:
-        assert fragment in line, line
-    return line
-
+from tests.refusals import refused
 
 # -- occupancy grid cells -------------------------------------------------------
 

@@ -47,7 +47,8 @@ from lanesim.agents.dqn.training import TrainingLog, WriteFailed, writing
 from lanesim.core.errors import LanesimError
 from lanesim.env import LanesimEnv
 from tests.experiments.batch.batch_helpers import write_spec
-from tests.procs import children
+from tests.procs import children, group_alive
+from tests.refusals import refused
 from tests.roads import short_highway3_scenario
 
 #: Flags of a run that takes seconds: sensor input, a small memory and batches.
@@ -76,14 +77,6 @@ def untrained_checkpoint(path: Path, scenario: str, **changes) -> Path:
         env.close()
     return save_checkpoint(path, Learner(cfg, signature, 5), cfg, signature, 0, 0, 1.0,
                            np.random.default_rng(0), 5)
-
-
-def refused(result, *fragments: str) -> str:
-    assert result.status == 2, (result.out, result.err)
-    line = result.error_line()
-    for fragment in fragments:
-        assert fragment in line, line
-    return line
 
 
 def lanesim(*args) -> list[str]:
@@ -165,17 +158,6 @@ def test_the_bytes_checked_are_the_bytes_allocated(signature):
 # -- 3. Ctrl-C and SIGTERM: a checkpoint, the curve, and how to go on ----------------
 
 
-def _group_alive(pgid: int) -> list[int]:
-    """Processes of process group ``pgid`` still running (zombies aside)."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            found.append(int(stat.parent.name))
-    return found
 
 
 @pytest.mark.sumo
@@ -218,7 +200,7 @@ def test_a_signal_saves_the_run_and_says_how_to_resume(tmp_path, tiny_scenario, 
     assert state["step"] >= logged and f"at step {state['step']} of 100000" in lines[0]
     assert (out / "learning_curve.png").stat().st_size > 0
     assert not list(out.glob(".*part*"))  # no temporary file left
-    assert _group_alive(proc.pid) == []  # the env workers went with it
+    assert group_alive(proc.pid) == []  # the env workers went with it
     # The printed command continues the run (here to a few more steps than saved).
     command = shlex.split(lines[0].split("continue with: ")[1])
     assert command == ["lanesim", "train", "--resume", str(out)]
