@@ -12,8 +12,12 @@ first when the file is missing) and trains on with SUMO's guard off (safety
 returns (3), for 150k more steps; writes ``runs/bundled_safe`` and copies the
 checkpoint to ``lanesim/data/checkpoints/dqn_safe_highway3_dense.pt``.
 
+``--model group``: the ``dqn`` recipe trained on four egos driving together in one SUMO
+(``--egos 4``); writes ``runs/bundled_group`` (not bundled; the many-egos results page
+compares it with ``dqn``).
+
 The wall time is printed at the end. Run:
-``.venv/bin/python scripts/train_bundled.py [--model dqn|safe]``.
+``.venv/bin/python scripts/train_bundled.py [--model dqn|safe|group]``.
 """
 
 from __future__ import annotations
@@ -25,11 +29,12 @@ import time
 from pathlib import Path
 
 from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT, SAFE_CHECKPOINT
-from lanesim.agents.dqn.recipes import GUARDED, SAFE
+from lanesim.agents.dqn.recipes import GROUP, GUARDED, SAFE
 from lanesim.agents.dqn.train import train
 
 MODELS = {"dqn": (GUARDED, Path("runs/bundled"), BUNDLED_CHECKPOINT),
-          "safe": (SAFE, Path("runs/bundled_safe"), SAFE_CHECKPOINT)}
+          "safe": (SAFE, Path("runs/bundled_safe"), SAFE_CHECKPOINT),
+          "group": (GROUP, Path("runs/bundled_group"), None)}
 
 
 def main() -> None:

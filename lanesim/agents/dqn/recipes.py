@@ -5,7 +5,9 @@ trains ``dqn`` and ``dqn_safe`` with, and the base the training studies vary.
 sensor + ego inputs, the compact network (revision 1), 2 parallel envs, 150k steps,
 training seed 7. :data:`SAFE` is ``dqn_safe``'s second stage: from ``dqn``'s weights,
 150k more steps with SUMO's guard off (safety ``none``) behind the agent's own safety
-layer, 3-step returns.
+layer, 3-step returns. :data:`GROUP` is :data:`GUARDED` trained on a group of four egos
+driving together in one SUMO (``lanesim train --egos 4``: one network, every ego's
+transitions in one replay memory); it is not bundled.
 """
 
 from __future__ import annotations
@@ -24,3 +26,4 @@ GUARDED = DQNConfig(
 SAFE = dataclasses.replace(
     GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
     epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
+GROUP = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="together")

@@ -59,6 +59,7 @@ def connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
             time.sleep(0.02)
             continue
         _open[id(connection)] = (connection, process, os.getpid())
+        _track_commands(connection)
         # SUMO takes the connection before it has read its inputs; one that then fails
         # (a state it refuses) would show only at the next command: ask now, so a
         # start fails where it should.
@@ -70,12 +71,35 @@ def connect_traci(cmd: list[str], label: str, timeout_s: float = 60.0):
         return connection
 
 
+def _track_commands(connection) -> None:
+    """Mark a connection whose command was cut short (Ctrl-C, an exception raised by a
+    signal handler) while SUMO's reply was still unread: it is out of step, and any
+    command sent on it would read that stale reply. (traci 1.28 sends every command
+    through ``Connection._sendExact``; SUMO and traci are pinned to one version.)"""
+    import traci
+
+    send = connection._sendExact
+
+    def tracked():
+        connection.lanesim_out_of_step = True
+        try:
+            result = send()
+        except traci.TraCIException:  # SUMO's error reply, read in full: still in step
+            connection.lanesim_out_of_step = False
+            raise
+        connection.lanesim_out_of_step = False
+        return result
+
+    connection.lanesim_out_of_step = False
+    connection._sendExact = tracked
+
+
 def close_quietly(api) -> None:
     """Close libsumo or a TraCI connection; one already closed, or gone, is left alone.
 
-    A TraCI connection gets the close command, and its SUMO is waited for; if the
-    command fails (the connection is out of step after an interrupted command),
-    SUMO is killed first, so that it has no broken socket to report.
+    A TraCI connection gets the close command, and its SUMO is waited for. One whose
+    last command was cut short (out of step), or whose close command fails, has its
+    SUMO killed first, so that SUMO has no broken socket to report.
     """
     entry = _open.get(id(api))
     if entry is None:
@@ -92,6 +116,11 @@ def close_quietly(api) -> None:
         return
     del _open[id(api)]
     try:
+        if getattr(connection, "lanesim_out_of_step", False):
+            # A command was cut short: SUMO is still busy with it or has answered it. A
+            # close command now would read that answer, and SUMO would report the
+            # socket it then loses: it is killed before anything more is sent.
+            raise ConnectionAbortedError("a TraCI command was cut short")
         connection.close(wait=False)  # TraCI's close command; SUMO answers and ends
     except Exception:
         if process.poll() is None:
