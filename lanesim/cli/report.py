@@ -32,11 +32,13 @@ def main(options: argparse.Namespace) -> int:
     from lanesim.experiments.report import build_report
 
     # Every row is checked as it is read: a short or malformed one is refused at its line.
-    keys = [row_key(r) for r in EpisodeLog(options.folder / "episodes.csv").rows()]
+    # The egos of a group episode share its key; each ego's row is its own.
+    keys = [(*row_key(r), int(r.get("ego") or 0))
+            for r in EpisodeLog(options.folder / "episodes.csv").rows()]
     repeated = len(keys) - len(set(keys))
     if repeated:
         sys.stderr.write(f"lanesim: warning: {options.folder / 'episodes.csv'} has {repeated} "
-                         "row(s) repeating a (scenario, agent, seed, episode) key: those "
+                         "row(s) repeating a (scenario, agent, seed, episode, ego) key: those "
                          "episodes count more than once in the summary\n")
     report = build_report(options.folder, baseline=options.baseline)
     print_summary(report.summary, markdown=options.markdown)

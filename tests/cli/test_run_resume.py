@@ -30,7 +30,7 @@ def test_run_again_skips_finished_episodes_and_report_warns_on_duplicates(run_cl
     (out / "episodes.csv").write_text("".join(lines + [lines[1]]))  # a copied row
     warned = run_cli("report", out)
     assert warned.status == 0
-    assert "1 row(s) repeating a (scenario, agent, seed, episode) key" in warned.err
+    assert "1 row(s) repeating a (scenario, agent, seed, episode, ego) key" in warned.err
 
 
 @pytest.mark.sumo

@@ -294,3 +294,5 @@ def test_a_group_episode_writes_one_row_per_ego_with_the_groups_columns(tmp_path
     assert group == pytest.approx(rows["avg_speed_mps"].mean())
     assert (rows["group_avg_speed_mps"] == group).all()
     assert rows["min_ego_gap_m"].iloc[0] > 0 and (rows["ego_collisions"] == 0).all()
+    report = run_cli("report", str(out))  # the egos' rows share a key but none repeats
+    assert report.status == 0 and "warning" not in report.err, report.err

@@ -10,6 +10,7 @@ overtakes and lane changes as box plots with the episodes as dots.
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -66,11 +67,23 @@ def plot_kpi_bars(summary: pd.DataFrame, path: Path) -> Path:
         ax.set_visible(False)
     counts = ", ".join(f"{a} {int(summary.loc[summary['agent'] == a, 'episodes'].min())}"
                        for a in agents)
-    fig.suptitle(f"KPI means with 95 % confidence intervals (Student t); episodes per bar "
-                 f"(fewest): {counts}", fontsize=10)
+    fig.suptitle(kpi_bars_title(counts, fig.get_figwidth()), fontsize=10)
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center",
                ncols=max(len(agents), 1), frameon=False)
     return _save(fig, path)
+
+
+#: Characters of a 10-point title per inch of figure width (DejaVu Sans, with a margin).
+TITLE_CHARS_PER_INCH = 11
+
+
+def kpi_bars_title(counts: str, width_in: float) -> str:
+    """The KPI bars' title, wrapped to the figure's width (long agent names, such as a
+    checkpoint's path, ran off both edges)."""
+    text = ("KPI means with 95 % confidence intervals (Student t); episodes per bar "
+            f"(fewest): {counts}")
+    return textwrap.fill(text, width=int(width_in * TITLE_CHARS_PER_INCH),
+                         break_on_hyphens=False)
 
 
 def plot_distributions(episodes: pd.DataFrame, path: Path) -> Path:
