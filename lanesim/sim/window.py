@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lanesim.core.scenario import WindowConfig
+from lanesim.sim.ghosts import Ghosts, nearest_span, runs
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import EgoState, Simulation
@@ -84,47 +85,6 @@ class _Route:
     lanes: np.ndarray  # lane count of each edge
     on_ego_route: np.ndarray  # is each edge one of the ego route's
     edge_key: np.ndarray  # a number per edge id, shared by every route through it
-
-
-class _Ghosts:
-    """Vehicles outside the window, as parallel arrays (there are hundreds of them)."""
-
-    def __init__(self) -> None:
-        self.route = np.zeros(0, int)  # index into TrafficWindow._route_list
-        self.pos_m = np.zeros(0)  # along its own route
-        self.speed_mps = np.zeros(0)
-        self.lane = np.zeros(0, int)
-        self.factor = np.zeros(0)
-        self.top_mps = np.zeros(0)  # its type's top speed
-        self.type_ids: list[str] = []
-
-    def __len__(self) -> int:
-        return len(self.type_ids)
-
-    def extend(self, rows: list[tuple[int, float, float, int, float, str]],
-               top_mps: dict[str, float]) -> None:
-        """Add ghosts; ``top_mps`` gives each type's top speed."""
-        if not rows:
-            return
-        route, pos, speed, lane, factor, types = zip(*rows, strict=True)
-        self.top_mps = np.concatenate([self.top_mps, [top_mps[x] for x in types]])
-        self.route = np.concatenate([self.route, route]).astype(int)
-        self.pos_m = np.concatenate([self.pos_m, pos])
-        self.speed_mps = np.concatenate([self.speed_mps, speed])
-        self.lane = np.concatenate([self.lane, lane]).astype(int)
-        self.factor = np.concatenate([self.factor, factor])
-        self.type_ids += types
-
-    def row(self, i: int) -> tuple[int, float, float, int, float, str]:
-        return (int(self.route[i]), float(self.pos_m[i]), float(self.speed_mps[i]),
-                int(self.lane[i]), float(self.factor[i]), self.type_ids[i])
-
-    def keep(self, mask: np.ndarray) -> None:
-        self.route, self.pos_m = self.route[mask], self.pos_m[mask]
-        self.speed_mps, self.lane, self.factor = (self.speed_mps[mask], self.lane[mask],
-                                                  self.factor[mask])
-        self.top_mps = self.top_mps[mask]
-        self.type_ids = [t for t, k in zip(self.type_ids, mask, strict=True) if k]
 
 
 class TrafficWindow:
@@ -181,7 +141,7 @@ class TrafficWindow:
         """:meth:`start` for several egos: a window around each (where windows overlap,
         their union), the vehicles outside every window ghosts."""
         self._vehicles = BackgroundVehicles(sim, tuple(egos))
-        self._ghosts = _Ghosts()
+        self._ghosts = Ghosts()
         if ghosts is not None and ghosts.rows:
             dt = time_s - ghosts.time_s
             rows = [(self._route(tuple(edges)), pos + speed * dt, speed, lane, factor, type_id)
@@ -263,12 +223,12 @@ class TrafficWindow:
             vehicles.remove(vid)
         ghosts.extend(leaving, {x[5]: vehicles.type_max_speed(x[5]) for x in leaving})
         s, edge, key = self._locate_ghosts()
-        nearest, _ = _nearest_span(s, rears, fronts)
+        nearest, _ = nearest_span(s, rears, fronts)
         self._relax_ghosts(key, nearest,
                            {k: float(np.mean(v)) for k, v in lane_speeds.items()}, dt)
         self._queue_ghosts(s, key)  # moves ghosts (and s) back behind the ghost ahead
         self._follow_ghosts(near_front, s, key)
-        _, distance = _nearest_span(s, rears, fronts)
+        _, distance = nearest_span(s, rears, fronts)
         with np.errstate(invalid="ignore"):
             reachable = distance <= self.ghost_reach_m
             inside = distance == 0.0
@@ -295,7 +255,7 @@ class TrafficWindow:
         self._advance_ghosts(time_s)
         rears, fronts = self._spans()
         s, edge, key = self._locate_ghosts()
-        _, distance = _nearest_span(s, rears, fronts)
+        _, distance = nearest_span(s, rears, fronts)
         with np.errstate(invalid="ignore"):
             mine = (s >= centre_s - self.behind_m) & (s <= centre_s + self.ahead_m)
             clash = mine & (key == lane_index) & (np.abs(s - centre_s) < half_gap_m)
@@ -424,7 +384,7 @@ class TrafficWindow:
         gap = GHOST_GAP_M + GHOST_HEADWAY_S * g.speed_mps[order]
         gap[np.r_[True, lanes[1:] != lanes[:-1]]] = 0.0  # the front ghost of each lane
         fixed = np.empty_like(pos)
-        for first, last in _runs(lanes):
+        for first, last in runs(lanes):
             acc = np.cumsum(gap[first:last])
             fixed[first:last] = np.minimum.accumulate(pos[first:last] + acc) - acc
         behind = fixed < pos - 1e-9
@@ -462,25 +422,3 @@ class TrafficWindow:
                                            on_route, keys))
             self._route_index[edges] = index
         return index
-
-
-def _nearest_span(s: np.ndarray, rears: list[float],
-                  fronts: list[float]) -> tuple[np.ndarray, np.ndarray]:
-    """For each route position (NaN: none), the index of the nearest window and the
-    distance to it (0 inside; NaN for NaN; inf with no window)."""
-    if not rears:
-        return np.zeros(len(s), int), np.full(len(s), np.inf)
-    r, f = np.asarray(rears)[None, :], np.asarray(fronts)[None, :]
-    with np.errstate(invalid="ignore"):
-        gap = np.maximum(np.maximum(r - s[:, None], s[:, None] - f), 0.0)
-    if len(s) == 0:
-        return np.zeros(0, int), np.zeros(0)
-    nearest = np.argmin(np.nan_to_num(gap, nan=np.inf), axis=1)
-    return nearest, gap[np.arange(len(s)), nearest]
-
-
-def _runs(keys: np.ndarray) -> list[tuple[int, int]]:
-    """[first, last) index ranges of equal consecutive values."""
-    cuts = np.flatnonzero(keys[1:] != keys[:-1]) + 1
-    bounds = np.r_[0, cuts, len(keys)]
-    return list(zip(bounds[:-1], bounds[1:], strict=True))

@@ -229,6 +229,7 @@ def test_a_non_whole_step_interval_is_one_line_from_the_cli(run_cli, tmp_path):
 
 def test_ghosts_drift_to_their_lanes_speed_in_the_window():
     from lanesim.core.scenario import WindowConfig
+    from lanesim.sim.ghosts import Ghosts
     from lanesim.sim.network import RoadNetwork
     from lanesim.sim.traffic import ego_route
     from lanesim.sim.window import (
@@ -236,14 +237,13 @@ def test_ghosts_drift_to_their_lanes_speed_in_the_window():
         LANE_KEY_GROUP,
         RouteCoordinates,
         TrafficWindow,
-        _Ghosts,
     )
 
     sc = load_scenario("highway3/dense")
     net = RoadNetwork(sc.network_file)
     coords = RouteCoordinates(net, ego_route(sc, net))
     window = TrafficWindow(net, coords, WindowConfig(300.0, 600.0), keep_out_m=120.0)
-    window._ghosts = ghosts = _Ghosts()
+    window._ghosts = ghosts = Ghosts()
     ghosts.extend([(0, 0.0, 10.0, 0, 1.0, "car"), (0, 0.0, 30.0, 1, 1.0, "truck"),
                    (0, 0.0, 20.0, 2, 1.0, "car"), (0, 0.0, 15.0, 0, 1.0, "car")],
                   {"car": 40.0, "truck": 22.0})
@@ -258,10 +258,11 @@ def test_ghosts_drift_to_their_lanes_speed_in_the_window():
 
 def test_with_several_windows_a_ghost_drifts_to_its_nearest_windows_lane_speed():
     from lanesim.core.scenario import WindowConfig
+    from lanesim.sim.ghosts import Ghosts, nearest_span
     from lanesim.sim.network import RoadNetwork
     from lanesim.sim.route import RouteCoordinates
     from lanesim.sim.traffic import ego_route
-    from lanesim.sim.window import GHOST_RELAX_S, TrafficWindow, _Ghosts, _nearest_span
+    from lanesim.sim.window import GHOST_RELAX_S, TrafficWindow
 
     sc = load_scenario("highway3/dense")
     net = RoadNetwork(sc.network_file)
@@ -271,11 +272,11 @@ def test_with_several_windows_a_ghost_drifts_to_its_nearest_windows_lane_speed()
     rears, fronts = window._spans()
     assert (rears, fronts) == ([700.0, 3700.0], [2100.0, 4600.0])  # the first two joined
     s = np.array([650.0, 1000.0, 2200.0, 3000.0, 5000.0, np.nan])
-    nearest, distance = _nearest_span(s, rears, fronts)
+    nearest, distance = nearest_span(s, rears, fronts)
     assert list(nearest[:5]) == [0, 0, 0, 1, 1]
     assert list(distance[:5]) == [50.0, 0.0, 100.0, 700.0, 400.0]
     assert np.isnan(distance[5])
-    window._ghosts = ghosts = _Ghosts()
+    window._ghosts = ghosts = Ghosts()
     ghosts.extend([(0, 0.0, 10.0, 0, 1.0, "car"), (0, 0.0, 10.0, 0, 1.0, "car")],
                   {"car": 40.0})
     window._relax_ghosts(np.array([0, 0]), np.array([0, 1]), {(0, 0): 20.0, (1, 0): 30.0},
