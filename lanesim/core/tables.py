@@ -17,3 +17,13 @@ def format_table(rows: Sequence[dict], columns: Sequence[str], floats: str = "{:
     lines.append("  ".join("-" * w for w in widths))
     lines += ["  ".join(v.rjust(w) for v, w in zip(b, widths, strict=True)) for b in body]
     return "\n".join(lines)
+
+
+def size_text(n_bytes: float) -> str:
+    """``33.0 TiB``, ``512 MiB``: a size as people read it."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n_bytes < 1024 or unit == "PiB":
+            return f"{n_bytes:.0f} {unit}" if unit in ("B", "KiB", "MiB") \
+                else f"{n_bytes:.1f} {unit}"
+        n_bytes /= 1024
+    raise AssertionError  # pragma: no cover - the loop returns

@@ -30,6 +30,7 @@ from pathlib import Path
 from lanesim.agents.dqn.replay import ReplayMemory
 from lanesim.core.errors import LanesimError
 from lanesim.core.scenario import MAX_EGOS
+from lanesim.core.tables import size_text
 
 #: Env worker processes per usable CPU core.
 WORKERS_PER_CORE = 4
@@ -112,16 +113,6 @@ def _address_space_headroom() -> int | None:
     except (ImportError, OSError, ValueError, IndexError):
         pass
     return None
-
-
-def size_text(n_bytes: float) -> str:
-    """``33.0 TiB``, ``512 MiB``: a size as people read it."""
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n_bytes < 1024 or unit == "PiB":
-            return f"{n_bytes:.0f} {unit}" if unit in ("B", "KiB", "MiB") \
-                else f"{n_bytes:.1f} {unit}"
-        n_bytes /= 1024
-    raise AssertionError  # pragma: no cover - the loop returns
 
 
 def worker_limit() -> tuple[int, str]:
