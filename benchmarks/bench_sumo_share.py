@@ -69,17 +69,18 @@ from lanesim.env import LanesimEnv
 from lanesim.observe.render import gray, observation_renderer
 from lanesim.sim.episode_start import TrafficStart
 from lanesim.sim.sumo import Neighbours, Simulation, SumoConfig, sumo_version
+from lanesim.sim.sumo import reading as readmod
 from lanesim.sim.sumo import simulation as simmod
 from lanesim.sim.window import MAINTAIN_EVERY_S, TrafficWindow
 
 SCENARIO = "highway3/dense"
 EGO = "ego"
-_CTX = simmod._CMD_GET_VEHICLE_VARIABLE
-_LENGTH, _WIDTH, _TYPE = simmod._LENGTH, simmod._WIDTH, simmod._TYPE
+_CTX = readmod.CMD_GET_VEHICLE_VARIABLE
+_LENGTH, _WIDTH, _TYPE = readmod.LENGTH, readmod.WIDTH, readmod.TYPE
 _CONSTANT = {_LENGTH, _WIDTH, _TYPE}  # a vehicle's, fixed for its life
 #: The context subscription as it was before lanesim read the constants once per
-#: vehicle (the "before" rows; lanesim's own is simmod._NEIGHBOUR_VARS).
-NINE_VARS = (*simmod._NEIGHBOUR_VARS, _LENGTH, _WIDTH, _TYPE)
+#: vehicle (the "before" rows; lanesim's own is readmod.NEIGHBOUR_VARS).
+NINE_VARS = (*readmod.NEIGHBOUR_VARS, _LENGTH, _WIDTH, _TYPE)
 
 
 def ns() -> int:
@@ -152,7 +153,7 @@ class EnvProbe:
             patch(libsumo.simulation, name, lambda f: self._timed("lists", f))
         for name in ("getSubscriptionResults", "getContextSubscriptionResults"):
             patch(libsumo.vehicle, name, lambda f: self._timed("results", f))
-        patch(simmod, "_neighbours", lambda f: self._timed("neighbours", f))
+        patch(simmod, "neighbours", lambda f: self._timed("neighbours", f))
         patch(Simulation, "advance", lambda f: self._timed("advance", f))
         patch(TrafficWindow, "maintain", lambda f: self._timed("maintain", f))
         patch(Simulation, "start", lambda f: self._timed("reset: load state", f))
@@ -330,7 +331,7 @@ class Replayer:
         if cfg.blocker:
             self._block(cfg.pending)
         if cfg.ego_vars:
-            v.subscribe(EGO, simmod._EGO_VARS)
+            v.subscribe(EGO, readmod.EGO_VARS)
         if cfg.leader:
             v.subscribeLeader(EGO, cfg.context_m)
         if cfg.context_m is not None:
@@ -415,7 +416,7 @@ class Replayer:
 
 def replay_configs(context_m: float, pending: int) -> dict[str, Replay]:
     full = dict(context_m=context_m, ego_vars=True, leader=True)
-    no_constants = tuple(simmod._NEIGHBOUR_VARS)
+    no_constants = tuple(readmod.NEIGHBOUR_VARS)
     return {
         "a": Replay(),
         "b1": Replay(context_m=context_m),
@@ -435,14 +436,14 @@ def replay_configs(context_m: float, pending: int) -> dict[str, Replay]:
 
 # -- building the Neighbours table: lanesim's and two alternatives -------------------
 
-_P, _A, _S = simmod._POSITION, simmod._ANGLE, simmod._SPEED
-_LP, _LI, _R = simmod._LANE_POSITION, simmod._LANE_INDEX, simmod._ROAD_ID
+_P, _A, _S = readmod.POSITION, readmod.ANGLE, readmod.SPEED
+_LP, _LI, _R = readmod.LANE_POSITION, readmod.LANE_INDEX, readmod.ROAD_ID
 
 
 class ConstantsCache:
     """Length, width and type per vehicle id, read once (getters) when first seen: a
     context subscription of 6 variables instead of 9 then gives the same table, built
-    as lanesim's ``_neighbours`` builds it. (Per episode: the window's ids restart at
+    as lanesim's ``reading.neighbours`` builds it. (Per episode: the window's ids restart at
     every episode.)"""
 
     def __init__(self, source: dict[str, tuple[float, float, str]]) -> None:
@@ -501,7 +502,7 @@ def time_neighbours(kept: list[tuple[Path, dict]]) -> dict[str, float]:
                 cache, last = ConstantsCache(sources[tag]), tag
             yield cache
     for tag, c, c6, cache in zip(tags, contexts, slim, caches(), strict=True):
-        ref = simmod._neighbours(c, sources[tag])
+        ref = readmod.neighbours(c, sources[tag])
         if not same_table(ref, cache.build(c6)):
             raise AssertionError("the 6-variable Neighbours table differs from lanesim's")
     out = {}
@@ -510,7 +511,7 @@ def time_neighbours(kept: list[tuple[Path, dict]]) -> dict[str, float]:
         for tag, c6, cache in zip(tags, slim, caches(), strict=True):
             if name == "lanesim":
                 t0 = ns()
-                simmod._neighbours(c6, sources[tag])
+                readmod.neighbours(c6, sources[tag])
             else:
                 t0 = ns()
                 cache.build(c6)

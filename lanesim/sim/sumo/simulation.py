@@ -21,38 +21,27 @@ parallel simulations belong in separate processes.
 from __future__ import annotations
 
 import itertools
-import math
 import warnings
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
-
 from lanesim.core.errors import LanesimError, SumoError
 from lanesim.sim.sumo.binaries import binary
 from lanesim.sim.sumo.config import SumoConfig
+from lanesim.sim.sumo.reading import (
+    CMD_GET_VEHICLE_VARIABLE,
+    EGO_VARS,
+    NEIGHBOUR_VARS,
+    ego_state,
+    neighbours,
+)
 from lanesim.sim.sumo.traci_link import close_quietly, connect_traci
-from lanesim.sim.sumo.types import Collision, EgoState, Neighbours, Snapshot
+from lanesim.sim.sumo.types import Collision, Neighbours, Snapshot
 from lanesim.sim.sumo.untrusted_xml import check_once
 
 Backend = Literal["auto", "libsumo", "traci"]
 BACKENDS: tuple[str, ...] = ("auto", "libsumo", "traci")
 SafetyMode = Literal["sumo", "none"]
-
-# TraCI variable ids (traci.constants); spelled out so that reading the
-# subscription results does not depend on which backend module is loaded.
-_SPEED, _POSITION, _ANGLE, _LENGTH, _WIDTH = 0x40, 0x42, 0x43, 0x44, 0x4D
-_TYPE, _ROAD_ID, _LANE_ID, _LANE_INDEX, _LANE_POSITION = 0x4F, 0x50, 0x51, 0x52, 0x56
-_DISTANCE, _LATERAL_LANE_POSITION, _LEADER = 0x84, 0xB8, 0x68
-_CMD_GET_VEHICLE_VARIABLE = 0xA4
-
-#: What the ego's context subscription asks of every neighbour each step. A vehicle's
-#: length, width and type never change: they are read once, when it first comes into
-#: range (:meth:`Simulation._shapes`), not every step (28 µs a decision,
-#: benchmarks/bench_sumo_share.py).
-_NEIGHBOUR_VARS = [_POSITION, _ANGLE, _SPEED, _LANE_INDEX, _ROAD_ID, _LANE_POSITION]
-_EGO_VARS = [_POSITION, _ANGLE, _SPEED, _LENGTH, _WIDTH, _LANE_INDEX, _ROAD_ID, _LANE_ID,
-             _LANE_POSITION, _LATERAL_LANE_POSITION, _DISTANCE]
 
 #: Speed-mode and lane-change-mode bit sets per safety mode (SUMO's TraCI docs).
 #: "sumo": all safe-speed checks (31); lane changes only on request, checked
@@ -330,10 +319,10 @@ class Simulation:
         if ego_id not in self._egos:
             self._egos.append(ego_id)
         self._context_range_m[ego_id] = context_range_m
-        api.vehicle.subscribe(ego_id, _EGO_VARS)
+        api.vehicle.subscribe(ego_id, EGO_VARS)
         api.vehicle.subscribeLeader(ego_id, context_range_m)
-        api.vehicle.subscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE, context_range_m,
-                                     _NEIGHBOUR_VARS)
+        api.vehicle.subscribeContext(ego_id, CMD_GET_VEHICLE_VARIABLE, context_range_m,
+                                     NEIGHBOUR_VARS)
 
     def respawn_ego(self, ego_id: str, route_edges: tuple[str, ...], type_id: str,
                     lane_index: int, depart_pos_m: float) -> None:
@@ -365,7 +354,7 @@ class Simulation:
         elif ego_id in api.vehicle.getIDList():
             # Subscriptions first: SUMO would answer them for a vehicle it no longer knows.
             api.vehicle.unsubscribe(ego_id)
-            api.vehicle.unsubscribeContext(ego_id, _CMD_GET_VEHICLE_VARIABLE,
+            api.vehicle.unsubscribeContext(ego_id, CMD_GET_VEHICLE_VARIABLE,
                                            self._context_range_m.get(ego_id, 100.0))
             self._guard(lambda: api.vehicle.remove(ego_id), "removing an ego")
         if ego_id in self._egos:
@@ -418,23 +407,13 @@ class Simulation:
         time_s = float(api.simulation.getTime())
         if ego_id is None or arrived:
             return Snapshot(time_s, None, Neighbours.empty(), collisions, teleported, arrived)
-        own = api.vehicle.getSubscriptionResults(ego_id)
-        if not own or _POSITION not in own:
+        ego = ego_state(api.vehicle.getSubscriptionResults(ego_id))
+        if ego is None:
             # The ego left the network (or is mid-teleport): no state to read.
             return Snapshot(time_s, None, Neighbours.empty(), collisions, teleported, arrived)
-        leader = own.get(_LEADER)
-        leader_id, leader_gap = (leader if leader and leader[0] else (None, math.inf))
-        x, y = own[_POSITION]
-        ego = EgoState(
-            x_m=x, y_m=y, angle_deg=own[_ANGLE], speed_mps=own[_SPEED],
-            length_m=own[_LENGTH], width_m=own[_WIDTH], lane_index=own[_LANE_INDEX],
-            lane_id=own[_LANE_ID], road_id=own[_ROAD_ID], lane_pos_m=own[_LANE_POSITION],
-            lateral_offset_m=own[_LATERAL_LANE_POSITION], odometer_m=own[_DISTANCE],
-            leader_id=leader_id, leader_gap_m=float(leader_gap),
-        )
         context = api.vehicle.getContextSubscriptionResults(ego_id) or {}
         context.pop(ego_id, None)
-        return Snapshot(time_s, ego, _neighbours(context, self._shapes(context)), collisions,
+        return Snapshot(time_s, ego, neighbours(context, self._shapes(context)), collisions,
                         teleported, arrived)
 
     def _shapes(self, context: dict) -> dict[str, tuple[float, float, str]]:
@@ -447,23 +426,3 @@ class Simulation:
                                float(api.vehicle.getWidth(vid)), api.vehicle.getTypeID(vid))
         return shapes
 
-
-def _neighbours(context: dict, shapes: dict[str, tuple[float, float, str]]) -> Neighbours:
-    if not context:
-        return Neighbours.empty()
-    ids = tuple(sorted(context))  # sorted: the same order on every run
-    rows, road_ids, type_ids = [], [], []
-    for vid in ids:
-        r = context[vid]
-        x, y = r[_POSITION]
-        length, width, type_id = shapes[vid]
-        rows.append((x, y, r[_ANGLE], r[_SPEED], length, width, r[_LANE_POSITION],
-                     r[_LANE_INDEX]))
-        road_ids.append(r[_ROAD_ID])
-        type_ids.append(type_id)
-    table = np.array(rows, dtype=float).T.copy()  # one row per quantity
-    return Neighbours(ids=ids, front_xy_m=np.ascontiguousarray(table[:2].T),
-                      angle_deg=table[2],
-                      speed_mps=table[3], length_m=table[4], width_m=table[5],
-                      lane_pos_m=table[6], lane_index=table[7].astype(int),
-                      road_ids=tuple(road_ids), type_ids=tuple(type_ids))
