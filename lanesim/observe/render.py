@@ -302,11 +302,17 @@ class BirdsEyeRenderer:
         quads = (front_px[:, None, :] + _AHEAD_STEPS[:, None] * ahead[:, None, :]
                  + _RIGHT_STEPS[:, None] * right[:, None, :])
         fixed = np.rint(quads * _ONE).astype(np.int32)
+        # Only the vehicles whose box reaches into the frame (an anti-aliased edge
+        # reaches a pixel beyond the box): the context range is wider than the view.
+        low, high = fixed.min(axis=1), fixed.max(axis=1)
+        edge = 2 * _ONE
+        size = np.array([frame.shape[1], frame.shape[0]]) * _ONE + edge  # (u, v) limits
+        seen = ((high >= -edge) & (low < size)).all(axis=1)
         colour_of = self._colour_of
-        for quad, type_id in zip(fixed, nb.type_ids, strict=True):
+        for i in np.flatnonzero(seen).tolist():
             # One call per vehicle: a single fillPoly over overlapping vehicles
             # (a collision) would cut holes where they overlap (even-odd fill).
-            cv2.fillConvexPoly(frame, quad, colour_of(type_id), cv2.LINE_AA, _SHIFT)
+            cv2.fillConvexPoly(frame, fixed[i], colour_of(nb.type_ids[i]), cv2.LINE_AA, _SHIFT)
 
     def _draw_ego(self, frame: np.ndarray, ego: EgoState, view_heading: float) -> None:
         yaw = math.radians(ego.angle_deg) - view_heading

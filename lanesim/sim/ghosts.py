@@ -20,10 +20,10 @@ class Ghosts:
         self.lane = np.zeros(0, int)
         self.factor = np.zeros(0)
         self.top_mps = np.zeros(0)  # its type's top speed
-        self.type_ids: list[str] = []
+        self.type_ids = np.zeros(0, object)  # str each
 
     def __len__(self) -> int:
-        return len(self.type_ids)
+        return len(self.pos_m)
 
     def extend(self, rows: list[tuple[int, float, float, int, float, str]],
                top_mps: dict[str, float]) -> None:
@@ -37,7 +37,7 @@ class Ghosts:
         self.speed_mps = np.concatenate([self.speed_mps, speed])
         self.lane = np.concatenate([self.lane, lane]).astype(int)
         self.factor = np.concatenate([self.factor, factor])
-        self.type_ids += types
+        self.type_ids = np.concatenate([self.type_ids, np.array(types, object)])
 
     def row(self, i: int) -> tuple[int, float, float, int, float, str]:
         return (int(self.route[i]), float(self.pos_m[i]), float(self.speed_mps[i]),
@@ -47,8 +47,7 @@ class Ghosts:
         self.route, self.pos_m = self.route[mask], self.pos_m[mask]
         self.speed_mps, self.lane, self.factor = (self.speed_mps[mask], self.lane[mask],
                                                   self.factor[mask])
-        self.top_mps = self.top_mps[mask]
-        self.type_ids = [t for t, k in zip(self.type_ids, mask, strict=True) if k]
+        self.top_mps, self.type_ids = self.top_mps[mask], self.type_ids[mask]
 
 
 def nearest_span(s: np.ndarray, rears: list[float],
@@ -75,3 +74,40 @@ def runs(keys: np.ndarray) -> list[tuple[int, int]]:
     cuts = np.flatnonzero(keys[1:] != keys[:-1]) + 1
     bounds = [0, *cuts.tolist(), len(keys)]
     return list(zip(bounds[:-1], bounds[1:], strict=True))
+
+
+#: numpy sums runs of up to this many floats with eight partial sums, longer ones halved.
+_PAIRWISE_BLOCK = 128
+
+
+def _pairwise_sum(v: list[float], lo: int, n: int) -> float:
+    if n < 8:
+        total = 0.0
+        for i in range(lo, lo + n):
+            total += v[i]
+        return total
+    if n <= _PAIRWISE_BLOCK:
+        r0, r1, r2, r3, r4, r5, r6, r7 = v[lo:lo + 8]
+        end = lo + n - n % 8
+        for i in range(lo + 8, end, 8):
+            r0 += v[i]
+            r1 += v[i + 1]
+            r2 += v[i + 2]
+            r3 += v[i + 3]
+            r4 += v[i + 4]
+            r5 += v[i + 5]
+            r6 += v[i + 6]
+            r7 += v[i + 7]
+        total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        for i in range(end, lo + n):
+            total += v[i]
+        return total
+    half = n // 2
+    half -= half % 8
+    return _pairwise_sum(v, lo, half) + _pairwise_sum(v, lo + half, n - half)
+
+
+def mean_of(values: list[float]) -> float:
+    """``float(np.mean(values))`` bit for bit (numpy's pairwise summation), for the short
+    lists of the window's upkeep: a tenth of the time, without making an array."""
+    return _pairwise_sum(values, 0, len(values)) / len(values)

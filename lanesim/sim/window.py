@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lanesim.core.scenario import WindowConfig
-from lanesim.sim.ghosts import Ghosts, nearest_span, runs
+from lanesim.sim.ghosts import Ghosts, mean_of, nearest_span, runs
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import EgoState, Simulation
@@ -225,7 +225,7 @@ class TrafficWindow:
         s, edge, key = self._locate_ghosts()
         nearest, _ = nearest_span(s, rears, fronts)
         self._relax_ghosts(key, nearest,
-                           {k: float(np.mean(v)) for k, v in lane_speeds.items()}, dt)
+                           {k: mean_of(v) for k, v in lane_speeds.items()}, dt)
         self._queue_ghosts(s, key)  # moves ghosts (and s) back behind the ghost ahead
         self._follow_ghosts(near_front, s, key)
         _, distance = nearest_span(s, rears, fronts)
@@ -307,11 +307,14 @@ class TrafficWindow:
         s = np.full(len(g), np.nan)
         edge = np.zeros(len(g), int)
         group = np.zeros(len(g), int)
-        for r in np.unique(g.route):
-            route, mine = self._route_list[r], g.route == r
-            k = np.searchsorted(route.starts_m, g.pos_m[mine], side="right") - 1
-            ended = g.pos_m[mine] >= route.length_m
-            s[mine] = np.where(ended, np.nan, route.s0_m[k] + g.pos_m[mine] - route.starts_m[k])
+        one_route = len(g) and g.route.min() == g.route.max()  # the usual case: no masks
+        for r in (g.route[:1] if one_route else np.unique(g.route)):
+            route = self._route_list[r]
+            mine = slice(None) if one_route else g.route == r
+            pos = g.pos_m[mine]
+            k = np.searchsorted(route.starts_m, pos, side="right") - 1
+            s[mine] = np.where(pos >= route.length_m, np.nan,
+                               route.s0_m[k] + pos - route.starts_m[k])
             edge[mine] = k
             group[mine] = np.where(route.on_ego_route[k], 0, route.edge_key[k])
         return s, edge, group * LANE_KEY_GROUP + g.lane
