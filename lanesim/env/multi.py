@@ -17,7 +17,8 @@ An ego whose episode ended can **respawn** (:meth:`ManyEgos.respawn`): SUMO inse
 it afresh in the next step at a free place on the route away from every other ego —
 further than its observation reach plus a margin from each, with room ahead and
 behind on its lane for the speed it enters at — and its next episode starts there, in
-the same warmed-up traffic; SUMO restarts only on :meth:`ManyEgos.reset`. The
+the same warmed-up traffic; SUMO restarts only on :meth:`ManyEgos.reset`, and the
+road's traffic flows on for as long as it runs. The
 PettingZoo env takes egos whose episode ended off the road (:meth:`ManyEgos.park`);
 the vector env respawns them.
 
@@ -130,8 +131,9 @@ class ManyEgos:
         self.window = (TrafficWindow(self.network, self.coords, sc.window,
                                      keep_out_m=obs.reach_m + 20.0, ghost_reach_m=math.inf)
                        if sc.window is not None else None)
+        # SUMO lives across episodes (respawns): its flows must not run dry.
         self._traffic = TrafficStart(self.sim_scenario, self.network, self.route, None,
-                                     eager_insert=self.window is not None)
+                                     eager_insert=self.window is not None, open_ended=True)
         self._parked: set[str] = set()
         self._pending: set[str] = set()
         self.places = FreePlaces(self._sim, self.network, self.route, self.coords,

@@ -24,11 +24,14 @@ class TrafficStart:
     """
 
     def __init__(self, scenario: Scenario, network: RoadNetwork, route: tuple[str, ...],
-                 window: TrafficWindow | None, *, eager_insert: bool = False) -> None:
+                 window: TrafficWindow | None, *, eager_insert: bool = False,
+                 open_ended: bool = False) -> None:
         """``window``: the single ego's window, whose warm states hold only its start's
         surroundings; ``eager_insert``: vehicles are put back into SUMO (a window that
-        warm states are not trimmed for, as many egos' windows)."""
+        warm states are not trimmed for, as many egos' windows); ``open_ended``: the
+        traffic flows never stop (a simulation that lives across episodes)."""
         self.scenario, self.network, self.route, self.window = scenario, network, route, window
+        self.open_ended = open_ended
         check_traffic(scenario, network)  # a bad driver or exit share: refused before a run
         self.eager_insert = eager_insert or window is not None
         self._folder: Path | None = None
@@ -67,7 +70,8 @@ class TrafficStart:
     def _routes(self) -> Path:
         if self._route_file is None:
             self._folder = Path(tempfile.mkdtemp(prefix="lanesim-"))
-            self._route_file = write_route_file(self.scenario, self.network, self._folder)
+            self._route_file = write_route_file(self.scenario, self.network, self._folder,
+                                                open_ended=self.open_ended)
         return self._route_file
 
     def sumo_config(self, seed: int, load_state: Path | None) -> SumoConfig:

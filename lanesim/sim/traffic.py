@@ -130,8 +130,18 @@ def check_traffic(scenario: Scenario, network: RoadNetwork
     return branch_shares(network, traffic.exit_share, where) if traffic.exit_share else None
 
 
-def write_route_file(scenario: Scenario, network: RoadNetwork, folder: Path) -> Path:
-    """Write ``traffic.rou.xml`` for the scenario into ``folder``; return its path."""
+#: When the flows of a simulation that lives across episodes (many egos that respawn)
+#: stop: never, in practice (31 years of simulated time).
+OPEN_END_S = 1e9
+
+
+def write_route_file(scenario: Scenario, network: RoadNetwork, folder: Path, *,
+                     open_ended: bool = False) -> Path:
+    """Write ``traffic.rou.xml`` for the scenario into ``folder``; return its path.
+
+    The flows run through the warm-up, an episode and 10 minutes more; ``open_ended``
+    flows run on (:data:`OPEN_END_S`): for a simulation that is not restarted for each
+    episode, whose road would empty once they stopped."""
     traffic = scenario.traffic
     shares = check_traffic(scenario, network)
     preset = driver_preset(traffic.driver)
@@ -144,7 +154,7 @@ def write_route_file(scenario: Scenario, network: RoadNetwork, folder: Path) -> 
     by_source: dict[str, list[tuple[str, ...]]] = defaultdict(list)
     for route in network.routes:
         by_source[route[0]].append(route)
-    end_s = traffic.warmup_s + scenario.episode.duration_s + 600.0
+    end_s = OPEN_END_S if open_ended else traffic.warmup_s + scenario.episode.duration_s + 600.0
     for n, (source, routes) in enumerate(sorted(by_source.items())):
         density = traffic.source_density_veh_h_lane.get(source, traffic.density_veh_h_lane)
         source_veh_per_h = density * network.edges[source].lane_count

@@ -206,6 +206,24 @@ def test_spread_egos_each_have_a_window_that_never_overlaps_another():
     assert upkeeps >= 10
 
 
+def test_the_roads_traffic_flows_on_as_long_as_the_vector_env_runs():
+    venv = LanesimVectorEnv(1, "highway3/dense", overrides=short(**SENSOR_ONLY))
+    egos, sc = venv.egos, venv.egos.sim_scenario
+    # A single ego's flows stop this long after time 0, and its road empties within
+    # the time a vehicle takes to drive it; the respawning egos' SUMO runs on past both.
+    single_end_s = sc.traffic.warmup_s + sc.episode.duration_s + 600.0
+    past_s = single_end_s + egos.route_length_m / 15.0
+    try:
+        venv.reset(seed=5)
+        while egos._sim.time_s < past_s:
+            venv.step(np.array([int(Action.IDLE)]))
+        on_road = egos._sim.api.vehicle.getIDCount() - 1 + len(egos.window._ghosts)
+    finally:
+        venv.close()
+    # highway3/dense holds ~13 vehicles per km and lane: ~230 on its 6 km and 3 lanes
+    assert on_road > 150
+
+
 def test_a_respawned_egos_window_is_filled_from_the_ghosts_at_once():
     egos = ManyEgos("highway3/dense", count=2, placement="spread",
                     overrides=short(**SENSOR_ONLY))

@@ -55,6 +55,9 @@ _LANE_CHANGE_MODE = {"sumo": 513, "none": 1}
 #: `keep_lane` baseline keeps SUMO's speed control but only the strategic lane
 #: changes a route forces (where its lane ends), none for speed or courtesy.
 _SUMO_DRIVER_LANE_CHANGE_MODE = {"sumo_driver": 1621, "sumo_keep_lane": 1}
+#: Neighbours' sizes kept at most (a simulation that runs for hours meets hundreds of
+#: thousands of vehicles); past it they are read again as they come into range.
+SHAPE_CACHE_MAX = 20_000
 
 _labels = itertools.count()
 
@@ -420,6 +423,8 @@ class Simulation:
         """(length, width, type) of every vehicle in ``context``, read by getters the
         first time one is seen in this simulation and kept."""
         shapes, api = self._shape_cache, self.api
+        if len(shapes) > SHAPE_CACHE_MAX:  # a long run: forget the vehicles long gone
+            shapes.clear()
         for vid in context:
             if vid not in shapes:
                 shapes[vid] = (float(api.vehicle.getLength(vid)),

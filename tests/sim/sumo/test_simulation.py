@@ -146,3 +146,20 @@ def test_traci_backend_runs_the_same_traffic(straight_net, tmp_path):
             snap = s.advance(100)
             results.append((round(snap.ego.x_m, 6), snap.neighbours.ids))
     assert results[0] == results[1]
+
+
+def test_a_long_run_forgets_old_neighbours_sizes_and_reads_them_again(sim, straight_net,
+                                                                       tmp_path, monkeypatch):
+    import lanesim.sim.sumo.simulation as simulation
+
+    vehicles = "".join(f'<vehicle id="v{i}" type="car" route="r" depart="0" '
+                       f'departPos="{20 + 12 * i}"/>' for i in range(4))
+    sim.start(config(straight_net, route_file(tmp_path, vehicles)))
+    sim.add_ego("ego", ("e",), "ego", 0, 5.0)
+    snap = sim.advance(1)
+    seen = len(snap.neighbours)
+    assert seen >= 2 and len(sim._shape_cache) == seen
+    monkeypatch.setattr(simulation, "SHAPE_CACHE_MAX", 1)  # already past it: cleared
+    snap = sim.advance(1)
+    assert len(sim._shape_cache) == len(snap.neighbours)  # read again, those in range
+    assert snap.neighbours.length_m.tolist() == [5.0] * len(snap.neighbours)
