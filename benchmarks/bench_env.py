@@ -20,8 +20,12 @@ side by side in one run (medians of ``--repeats``):
    and the rest (actions, reward, Python).
 
 Warmed-up states are built before timing starts (``env.warm()``), as they are
-after the first run on any machine. Run: ``.venv/bin/python benchmarks/bench_env.py``
-(``--tables lengths`` measures table 3 alone).
+after the first run on any machine, and so are the road's observation-image tiles
+(``draw_road_tiles``), as a long run has them after its first pass over the road;
+``--cold`` leaves the tiles to the timed steps (about 5 ms each the first time an
+ego's view reaches one, ~40 on highway3's 6 km). Run:
+``.venv/bin/python benchmarks/bench_env.py`` (``--tables lengths`` measures table 3
+alone).
 """
 
 from __future__ import annotations
@@ -58,6 +62,8 @@ PARTS = {"image+sensor": {"image": True, "sensor": True, "ego": True},
          "ttc": {"image": False, "sensor": False, "ego": True, "time_to_collision": True}}
 WINDOW = {"behind_m": 300.0, "ahead_m": 600.0}
 TABLES = ("env", "lengths", "breakdown")  # tables 1 and 2, table 3, table 4
+#: ``--cold``: the road's image tiles are drawn inside the timed steps.
+COLD = False
 
 
 def run_env(scenario: str, overrides: dict, decisions: int, seed: int) -> dict:
@@ -68,6 +74,8 @@ def run_env(scenario: str, overrides: dict, decisions: int, seed: int) -> dict:
     try:
         if env.scenario.reset_mode == "warm_state":
             env.warm()
+        if not COLD and env.views.image_renderer is not None:
+            env.views.image_renderer.draw_road_tiles()
         start = time.perf_counter()
         t0 = time.perf_counter()
         env.reset(seed=seed)
@@ -177,6 +185,8 @@ def breakdown(overrides: dict, decisions: int, seed: int) -> dict[str, float]:
     try:
         if env.scenario.reset_mode == "warm_state":
             env.warm()
+        if not COLD and env.views.image_renderer is not None:
+            env.views.image_renderer.draw_road_tiles()
         env.reset(seed=seed)
         steps = []
         with timing(parts):
@@ -227,7 +237,11 @@ def main() -> None:
     parser.add_argument("--plot", type=Path, default=Path("runs/bench/env_vs_road_length.png"))
     parser.add_argument("--tables", nargs="+", choices=TABLES, default=list(TABLES),
                         help="which tables to measure (default: all)")
+    parser.add_argument("--cold", action="store_true",
+                        help="draw the road's image tiles inside the timed steps")
     args = parser.parse_args()
+    global COLD
+    COLD = args.cold
     shipped = load_scenario(SCENARIO)
     configs = {"reference (0.1 s, whole road, warm-up)": REFERENCE, "as shipped": {}}
     if shipped.window is None:
@@ -237,7 +251,8 @@ def main() -> None:
                                                                  "ahead_m": 0}}}
     print(f"{SCENARIO} as shipped: step {shipped.step_length_s:g} s, reset "
           f"{shipped.reset_mode}, window {shipped.window}; random actions, resets included, "
-          f"{args.decisions} decisions per run, median of {args.repeats}; "
+          f"{args.decisions} decisions per run, median of {args.repeats}, road tiles "
+          f"{'drawn in the timed steps (--cold)' if COLD else 'drawn before timing'}; "
           f"{platform.machine()}, Python {platform.python_version()}")
 
     if "env" in args.tables:
