@@ -14,9 +14,12 @@ target can be set against what the design could reach at best:
    stepped 5 steps untimed and ``--replay-steps`` timed, twice: **bare** (nothing but
    ``simulationStep``) and **+ subscriptions** (each ego's variable subscription and
    its context subscription of the neighbour variables, at the env's range, as
-   lanesim sets them; their results are read each step). The vehicles drive on as SUMO
-   drives them: no window upkeep, so the count is the state's for the replay's
-   ``--replay-steps`` × 0.5 s.
+   lanesim sets them; their results are read each step), and **+ subscriptions + 8 MiB**
+   (the same, with 8 MiB of memory read between steps, outside the timed step: about
+   the memory the env's own work walks through between two steps, which evicts SUMO's
+   data from the caches). The vehicles drive on as SUMO drives them: no window upkeep,
+   so the count is the state's for the replay's ``--replay-steps`` × 0.5 s;
+4. **SUMO in the env**: ``simulationStep`` timed inside the env's timed steps of 1.
 
 Per decision = per step ÷ K. Same process, same states, configurations alternating
 state by state; medians over steps, then over states. Compare only within one run.
@@ -42,9 +45,14 @@ import numpy as np
 
 from lanesim.sim.sumo import reading
 
+#: Memory read between replayed steps by the third configuration (8 MiB).
+SWEEP = np.ones(8 << 20, np.uint8)
+#: The replay configurations: (name, subscriptions, memory read between steps).
+REPLAYS = (("bare", False, False), ("subscribed", True, False), ("swept", True, True))
+
 
 def _replay(config, state: Path, ego_ids: list[str], context_m: float, subscribe: bool,
-            steps: int) -> tuple[list[float], int]:
+            steps: int, sweep: bool = False) -> tuple[list[float], int]:
     """µs per step of bare libsumo from ``state`` (and the vehicles in it)."""
     libsumo.load(dataclasses.replace(config, load_state=state).args())
     present = set(libsumo.vehicle.getIDList())
@@ -57,6 +65,8 @@ def _replay(config, state: Path, ego_ids: list[str], context_m: float, subscribe
     vehicles = libsumo.vehicle.getIDCount()
     out = []
     for k in range(5 + steps):
+        if sweep:
+            SWEEP.sum()
         t0 = time.perf_counter_ns()
         libsumo.simulationStep()
         if subscribe:
@@ -75,9 +85,22 @@ def measure(scenario: Path, k: int, obs: dict, args) -> dict:
         env.reset(seed=k)
         for _ in range(args.warm_steps):
             env.step(rng.integers(0, 5, size=k))
-        timed = egos_bench.time_vector(env, args.steps, seed=100 + k)
         egos = env.egos
         sim = egos._sim
+        in_env = []
+        step = libsumo.simulationStep
+
+        def timed_step(*a):
+            t0 = time.perf_counter_ns()
+            result = step(*a)
+            in_env.append((time.perf_counter_ns() - t0) / 1e3)
+            return result
+
+        libsumo.simulationStep = timed_step  # the env calls it through the module
+        try:
+            timed = egos_bench.time_vector(env, args.steps, seed=100 + k)
+        finally:
+            libsumo.simulationStep = step
         folder = Path(tempfile.mkdtemp(prefix="egos_floor_"))
         states = []
         for n in range(args.steps):
@@ -87,19 +110,21 @@ def measure(scenario: Path, k: int, obs: dict, args) -> dict:
                 libsumo.simulation.saveState(str(path))
                 states.append(path)
         config, ego_ids, context_m = sim.config, list(egos.ids), egos._context_m
-        bare, subscribed, counts = [], [], []
+        medians: dict[str, list[float]] = {name: [] for name, _, _ in REPLAYS}
+        counts = []
         for i, state in enumerate(states):
-            order = (False, True) if i % 2 == 0 else (True, False)
-            for subscribe in order:
+            order = REPLAYS[i % len(REPLAYS):] + REPLAYS[:i % len(REPLAYS)]  # rotated
+            for name, subscribe, sweep in order:
                 us, vehicles = _replay(config, state, ego_ids, context_m, subscribe,
-                                       args.replay_steps)
-                (subscribed if subscribe else bare).append(statistics.median(us))
+                                       args.replay_steps, sweep)
+                medians[name].append(statistics.median(us))
                 counts.append(vehicles)
     finally:
         env.close()  # its SUMO was reloaded above: it is only closed now
-    bare_us, sub_us = statistics.median(bare), statistics.median(subscribed)
+    bare_us, sub_us, swept_us = (statistics.median(medians[n]) for n, _, _ in REPLAYS)
     return {"k": k, "env": timed["decisions_per_s"], "vehicles": statistics.median(counts),
-            "bare_step_us": bare_us, "sub_step_us": sub_us,
+            "bare_step_us": bare_us, "sub_step_us": sub_us, "swept_step_us": swept_us,
+            "env_step_us": statistics.median(in_env),
             "bare_per_decision_us": bare_us / k, "sub_per_decision_us": sub_us / k,
             "env_per_decision_us": 1e6 / timed["decisions_per_s"], "states": len(states)}
 
@@ -123,13 +148,15 @@ def main() -> None:
     print(f"\n{egos_bench.uptime()}; {egos_bench.lanesim_commit()}; "
           f"{'sensor only' if args.sensor_only else 'image + sensor'}, "
           f"{egos_bench.long_km()} km road\n")
-    print("| K | vehicles in SUMO | bare step µs | + subscriptions µs | floor µs / decision "
-          "| env µs / decision | env decisions/s | floor decisions/s (+ subs) | env ÷ floor |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| K | vehicles in SUMO | bare step µs | + subscriptions µs | + subs + 8 MiB µs "
+          "| SUMO step in the env µs | floor µs / decision | env µs / decision "
+          "| env decisions/s | floor decisions/s (+ subs) | env ÷ floor |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         floor = 1e6 / r["sub_per_decision_us"]
         print(f"| {r['k']} | {r['vehicles']:.0f} | {r['bare_step_us']:,.0f} | "
-              f"{r['sub_step_us']:,.0f} | {r['sub_per_decision_us']:,.0f} | "
+              f"{r['sub_step_us']:,.0f} | {r['swept_step_us']:,.0f} | {r['env_step_us']:,.0f} | "
+              f"{r['sub_per_decision_us']:,.0f} | "
               f"{r['env_per_decision_us']:,.0f} | {r['env']:,.0f} | {floor:,.0f} | "
               f"{r['env'] / floor:.2f} |")
 
