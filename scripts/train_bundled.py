@@ -12,6 +12,11 @@ first when the file is missing) and trains on with SUMO's guard off (safety
 returns (3), for 150k more steps; writes ``runs/bundled_safe`` and copies the
 checkpoint to ``lanesim/data/checkpoints/dqn_safe_highway3_dense.pt``.
 
+``--model safe_alone``: the ``safe`` curriculum with the safety layer also taught to the
+network (``mask_loss``), so that it drives safely without the layer; one env in this
+process; writes ``runs/safe_alone`` (not bundled;
+``docs/results/dqn-safe-alone.md``).
+
 ``--model group``: the ``dqn`` recipe trained on four egos driving together in one SUMO
 (``--egos 4``); writes ``runs/bundled_group`` (not bundled; the many-egos results page
 compares it with ``dqn``).
@@ -20,7 +25,7 @@ compares it with ``dqn``).
 model's own seed (a retraining study: ``docs/results/dqn-retrain.md``).
 
 The wall time is printed at the end. Run:
-``.venv/bin/python scripts/train_bundled.py [--model dqn|safe|group]``.
+``.venv/bin/python scripts/train_bundled.py [--model dqn|safe|safe_alone|group]``.
 """
 
 from __future__ import annotations
@@ -32,12 +37,15 @@ import time
 from pathlib import Path
 
 from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT, SAFE_CHECKPOINT
-from lanesim.agents.dqn.recipes import GROUP, GUARDED, SAFE
+from lanesim.agents.dqn.recipes import GROUP, GUARDED, SAFE, SAFE_ALONE
 from lanesim.agents.dqn.train import train
 
 MODELS = {"dqn": (GUARDED, Path("runs/bundled"), BUNDLED_CHECKPOINT),
           "safe": (SAFE, Path("runs/bundled_safe"), SAFE_CHECKPOINT),
+          "safe_alone": (SAFE_ALONE, Path("runs/safe_alone"), None),
           "group": (GROUP, Path("runs/bundled_group"), None)}
+#: The models that start from the guarded ``dqn``'s weights (the curriculum).
+FROM_GUARDED = ("safe", "safe_alone")
 
 
 def main() -> None:
@@ -46,9 +54,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="run folder (default: per model)")
     parser.add_argument("--steps", type=int, help="steps (default: the model's)")
     parser.add_argument("--base", type=Path, default=BUNDLED_CHECKPOINT,
-                        help="--model safe: the guarded weights it starts from")
+                        help="--model safe / safe_alone: the guarded weights it starts from")
     parser.add_argument("--seed", type=int, help="training seed (default: the model's, 7); "
                         "another seed trains a variant without replacing the bundled file")
+    parser.add_argument("--mask-loss", type=float, help="--model safe_alone: the weight of "
+                        "the mask loss (default: the recipe's, 1)")
+    parser.add_argument("--mask-margin", type=float, help="--model safe_alone: its margin "
+                        "(default: the recipe's)")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--no-copy", action="store_true",
                         help="leave the bundled checkpoint file as it is (a retraining study)")
@@ -56,11 +68,15 @@ def main() -> None:
     cfg, out, bundled = MODELS[args.model]
     cfg = dataclasses.replace(cfg, total_steps=args.steps or cfg.total_steps,
                               seed=cfg.seed if args.seed is None else args.seed)
-    if cfg.seed != MODELS[args.model][0].seed or args.no_copy:
-        bundled = None  # a training-seed variant (README): the bundled file stays
+    for key in ("mask_loss", "mask_margin"):  # a variant of the recipe's teaching
+        if getattr(args, key) is not None:
+            cfg = dataclasses.replace(cfg, **{key: getattr(args, key)})
+    if cfg != dataclasses.replace(MODELS[args.model][0], total_steps=cfg.total_steps) \
+            or args.no_copy:
+        bundled = None  # a variant (another seed, another mask loss): the bundled file stays
     started = time.perf_counter()
     init_from = None
-    if args.model == "safe" and not args.resume:
+    if args.model in FROM_GUARDED and not args.resume:
         if not args.base.exists():  # the curriculum's first stage
             print(f"{args.base} is missing: training the guarded model first")
             base_ckpt = train(GUARDED, Path("runs/bundled"), quiet=True)

@@ -2,7 +2,10 @@
 
 Specs: ``sumo``, ``keep_lane``, ``random``, ``dqn`` (the bundled checkpoint),
 ``dqn_safe`` (the bundled model trained without SUMO's guard, behind its own
-safety layer), ``dqn:<checkpoint>``, and ``python:<module>:<factory>`` for a user's own policy.
+safety layer), ``dqn:<checkpoint>``, ``dqn_nolayer`` / ``dqn_nolayer:<checkpoint>``
+(the network of ``dqn_safe`` / of a checkpoint without the safety layer it was trained
+behind: what the network alone has learned), and ``python:<module>:<factory>`` for a
+user's own policy.
 The DQN (:mod:`lanesim.agents.dqn`) is imported only when a DQN agent is made, so
 the other agents never load torch.
 
@@ -28,9 +31,12 @@ AGENTS = {
     "random": ("lanesim.agents.baselines:RandomPolicy", "agent"),
     "dqn": ("lanesim.agents.dqn.policy:load_policy", "agent"),
     "dqn_safe": ("lanesim.agents.dqn.policy:load_safe_policy", "agent"),
+    "dqn_nolayer": ("lanesim.agents.dqn.policy:load_nolayer_policy", "agent"),
 }
 #: Agents that are DQN checkpoints (their env needs the checkpoint's observation).
-CHECKPOINT_AGENTS = ("dqn", "dqn_safe")
+CHECKPOINT_AGENTS = ("dqn", "dqn_safe", "dqn_nolayer")
+#: The checkpoint agents that take a checkpoint's path after a colon.
+PATH_AGENTS = ("dqn", "dqn_nolayer")
 
 
 #: The prefix of user-defined policies: ``python:<module>:<factory>``.
@@ -43,7 +49,8 @@ def agent_names() -> list[str]:
 
 def agent_forms() -> str:
     """Every way to name an agent, for help texts: the names, dqn:CHECKPOINT, python:..."""
-    return ", ".join([*agent_names(), "dqn:CHECKPOINT", f"{USER_PREFIX}:MODULE:FACTORY"])
+    return ", ".join([*agent_names(), "dqn:CHECKPOINT", "dqn_nolayer:CHECKPOINT",
+                      f"{USER_PREFIX}:MODULE:FACTORY"])
 
 
 def parse_spec(spec: str) -> tuple[str, str | None]:
@@ -57,8 +64,8 @@ def parse_spec(spec: str) -> tuple[str, str | None]:
     if name not in AGENTS:
         raise LanesimError(f"agent '{spec}'", "unknown agent",
                            f"use one of {', '.join(agent_names())} (dqn:CHECKPOINT, "
-                           "python:MODULE:FACTORY)")
-    if arg and name != "dqn":
+                           "dqn_nolayer:CHECKPOINT, python:MODULE:FACTORY)")
+    if arg and name not in PATH_AGENTS:
         raise LanesimError(f"agent '{spec}'", f"agent '{name}' takes no argument",
                            f"write just '{name}'")
     return name, arg or None

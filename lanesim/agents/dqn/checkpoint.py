@@ -53,7 +53,8 @@ BUNDLED_CHECKPOINT = checkpoint_path("dqn_highway3_dense.pt")
 #: (:mod:`lanesim.agents.shield`); the ``dqn_safe`` agent.
 SAFE_CHECKPOINT = checkpoint_path("dqn_safe_highway3_dense.pt")
 #: Bundled agent name → its checkpoint.
-BUNDLED = {"dqn": BUNDLED_CHECKPOINT, "dqn_safe": SAFE_CHECKPOINT}
+BUNDLED = {"dqn": BUNDLED_CHECKPOINT, "dqn_safe": SAFE_CHECKPOINT,
+           "dqn_nolayer": SAFE_CHECKPOINT}  # dqn_safe's network without its layer
 #: The image of a checkpoint that records none: the full frame's ground, ego centred
 #: (all there was before the extent could be set).
 LEGACY_IMAGE_VIEW = {"image_across_m": 0.0, "image_along_m": 0.0, "image_ahead_fraction": 0.5}

@@ -99,6 +99,15 @@ class DQNConfig:
     shield: bool = option(False, doc="drive behind the agent's own safety layer "
                           "(lanesim.agents.shield): actions its sensor finds unsafe are masked, in "
                           "training and wherever the checkpoint drives; needs the sensor")
+    mask_loss: float = option(0.0, min=0.0, doc="with shield: weight λ of a large-margin "
+                              "loss (as DQfD's) added to the TD loss, which teaches the "
+                              "network its safety layer's mask so that it drives safely "
+                              "without the layer: in each replayed state every action the "
+                              "layer masked pays max(0, Q(s,a) − max over safe a' of "
+                              "Q(s,a') + mask_margin); 0: off")
+    mask_margin: float = option(1.0, min=0.0, min_open=True, doc="mask_loss: how far (in "
+                                "Q units) each masked action is pushed below the best safe "
+                                "one")
     freeze_conv: bool = option(False, doc="keep the image convolutions fixed (transfer "
                                "learning)")
     net_version: int = option(2, choices=COMPACT_VERSIONS, doc="compact network revision: 1 "
@@ -119,6 +128,9 @@ class DQNConfig:
         if self.shield and "sensor" not in OBS_PARTS[self.obs]:  # the layer reads the rays
             raise not_allowed("train", "shield", self.shield, "false unless obs has the "
                               "sensor (the safety layer reads the ray sensor)")
+        if self.mask_loss and not self.shield:  # the loss is taught by the layer's mask
+            raise not_allowed("train", "mask_loss", self.mask_loss, "0 unless shield is "
+                              "on (the loss teaches the safety layer's mask)")
         if self.kinematics_encoder != "flat" and "kinematics" not in OBS_PARTS[self.obs]:
             raise not_allowed("train", "kinematics_encoder", self.kinematics_encoder,
                               "'flat' unless obs has 'kinematics' (it encodes that table)")

@@ -163,10 +163,13 @@ def train_distributed(cfg: DQNConfig, dist: DistributedConfig, out: Path, resume
     refusals as :func:`lanesim.agents.dqn.train.train`."""
     from tqdm import tqdm
 
-    ray = _ray()
     if dist.actors < 1:
         raise LanesimError("--actors", f"{dist.actors} actors", "use at least 1")
     cfg = resolve_config(cfg, out, resume, init_from)
+    if cfg.mask_loss:  # the actors' events carry no masks
+        raise LanesimError("--backend ray", f"cannot train with mask_loss {cfg.mask_loss} "
+                           "(the actors send no safety masks)", "train it with --backend local")
+    ray = _ray()
     # Actors on a cluster (an address) run on its machines; a local Ray's run on this one.
     check_machine(cfg, 0 if dist.address else dist.actors, dist.actors, resume,
                   where="--actors")

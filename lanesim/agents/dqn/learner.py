@@ -4,6 +4,12 @@ A batch from prioritised replay carries importance-sampling ``weights``: each
 transition's Huber loss is scaled by its weight before the mean (Schaul et al. 2016),
 and the update leaves the batch's absolute TD errors in ``Learner.td_errors``.
 
+With ``mask_loss`` the batch carries each state's ``safe`` actions (the safety
+layer's mask when it was collected) and the update adds
+:func:`mask_margin_loss`, DQfD's large-margin loss (Hester et al. 2018) with the
+layer as the demonstrator: the network learns to rank every masked action below
+the best allowed one, so its greedy action alone is one the layer allows.
+
 One :class:`Learner` serves the single-process trainer, the learner thread and the
 distributed learner, so the update exists once.
 """
@@ -38,6 +44,16 @@ def double_dqn_targets(online: nn.Module, target: nn.Module, batch: dict[str, An
         if "discount" in batch:
             gamma = torch.as_tensor(batch["discount"], device=device)
         return reward + gamma * (1.0 - done) * next_q
+
+
+def mask_margin_loss(q: torch.Tensor, safe: torch.Tensor, margin: float) -> torch.Tensor:
+    """Mean over the batch of Σ over masked actions a of max(0, Q(s,a) − max over safe a'
+    of Q(s,a') + ``margin``). The best safe value is a fixed target (no gradient): the
+    loss only pushes masked actions down, and the TD loss alone sets the safe ones.
+    Every row of ``safe`` holds at least one action (the layer's SLOWER fallback)."""
+    best_safe = q.detach().masked_fill(~safe, -torch.inf).amax(dim=1, keepdim=True)
+    hinge = F.relu(q - best_safe + margin).masked_fill(safe, 0.0)
+    return hinge.sum(dim=1).mean()
 
 
 class Learner:
@@ -75,6 +91,9 @@ class Learner:
             self.td_errors = (y - q_taken).detach().abs().cpu().numpy()
         else:
             loss = F.smooth_l1_loss(q_taken, y)  # Huber
+        if self.cfg.mask_loss:
+            safe = torch.as_tensor(batch["safe"], device=self.device)
+            loss = loss + self.cfg.mask_loss * mask_margin_loss(q, safe, self.cfg.mask_margin)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.max_grad_norm,

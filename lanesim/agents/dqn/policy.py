@@ -1,7 +1,9 @@
 """The greedy policy that drives from a DQN checkpoint: ``dqn`` and ``dqn_safe`` (the
 bundled models) and ``dqn:PATH`` (any checkpoint ``lanesim train`` wrote), as
 ``lanesim eval`` and batches run them. A model trained behind its safety layer
-drives behind it.
+drives behind it; ``dqn_nolayer`` (``dqn_safe``'s network) and ``dqn_nolayer:PATH``
+drive the same network without the layer, among the actions the env allows: what the
+network alone has learned.
 """
 
 from __future__ import annotations
@@ -67,6 +69,16 @@ def load_safe_policy(checkpoint: None, observation_space: gym.spaces.Dict | None
                      ) -> DQNPolicy:
     """Registry factory for ``dqn_safe``."""
     return load_policy(checkpoint, observation_space, bundled="dqn_safe")
+
+
+def load_nolayer_policy(checkpoint: str | None, observation_space: gym.spaces.Dict | None
+                      ) -> DQNPolicy:
+    """Registry factory for ``dqn_nolayer`` (``dqn_safe``'s network) and
+    ``dqn_nolayer:<checkpoint>``: the network without its safety layer."""
+    policy = load_policy(checkpoint, observation_space, bundled="dqn_nolayer")
+    policy.shield = None
+    policy.name = f"dqn_nolayer:{checkpoint}" if checkpoint else "dqn_nolayer"
+    return policy
 
 
 def policy_overrides(checkpoint: str | None, bundled: str = "dqn") -> dict:

@@ -7,7 +7,11 @@ training seed 7. :data:`SAFE` is ``dqn_safe``'s second stage: from ``dqn``'s wei
 150k more steps with SUMO's guard off (safety ``none``) behind the agent's own safety
 layer, 3-step returns. :data:`GROUP` is :data:`GUARDED` trained on a group of four egos
 driving together in one SUMO (``lanesim train --egos 4``: one network, every ego's
-transitions in one replay memory); it is not bundled.
+transitions in one replay memory); it is not bundled. :data:`SAFE_ALONE` is
+:data:`SAFE` with the safety layer also taught to the network (``mask_loss``: each
+replayed state's masked actions are pushed a margin below its best safe one), so that
+the network alone drives safely; one env in this process; it is not
+bundled (``docs/results/dqn-safe-alone.md``).
 """
 
 from __future__ import annotations
@@ -26,4 +30,5 @@ GUARDED = DQNConfig(
 SAFE = dataclasses.replace(
     GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
     epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
+SAFE_ALONE = dataclasses.replace(SAFE, num_envs=1, mask_loss=1.0, mask_margin=1.0)
 GROUP = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="together")

@@ -36,7 +36,8 @@ class ReplayMemory:
     episode starts in the slot after it.
     """
 
-    def __init__(self, capacity: int, signature: dict[str, list], streams: int = 1) -> None:
+    def __init__(self, capacity: int, signature: dict[str, list], streams: int = 1,
+                 masks: int = 0) -> None:
         self.streams = streams
         self.size = max(2, capacity // streams)
         self.stack = {k: signature[k][0][0] for k in ("image", "sensor") if k in signature}
@@ -57,6 +58,9 @@ class ReplayMemory:
         self.count = 0
         #: Prioritised replay's tree over slot ``stream * size + index`` (None: uniform).
         self.priorities: SumTree | None = None
+        #: With ``masks`` (the number of actions): each slot's safe actions
+        #: (:meth:`set_mask`), handed out as a batch's ``safe`` (None: not kept).
+        self.safe = np.zeros((streams, self.size, masks), bool) if masks else None
         self.alpha = self.eps = 0.0
         self.max_priority = 1.0  # of the tree's values, (|δ| + ε)^α
 
@@ -113,6 +117,10 @@ class ReplayMemory:
         self.cursor[stream] = (i + 1) % self.size
         if self.priorities is not None:  # the slot's old transition is gone
             self.priorities.set(stream * self.size + i, 0.0)
+
+    def set_mask(self, stream: int, safe: np.ndarray) -> None:
+        """The actions the safety layer allowed in the stream's latest observation."""
+        self.safe[stream, self.current[stream]] = safe
 
     def add_transition(self, stream: int, action: int, reward: float, terminated: bool,
                        next_obs: dict[str, np.ndarray]) -> None:
@@ -209,9 +217,12 @@ class ReplayMemory:
             discount = np.where(going, discount * gamma, discount).astype(np.float32)
             end = np.where(going, (end + 1) % self.size, end)
             going &= ~stop
-        return {"obs": self._obs(streams, index), "next_obs": self._obs(streams, end),
-                "action": self.action[streams, index], "reward": reward.astype(np.float32),
-                "terminated": terminated, "discount": discount}
+        batch = {"obs": self._obs(streams, index), "next_obs": self._obs(streams, end),
+                 "action": self.action[streams, index], "reward": reward.astype(np.float32),
+                 "terminated": terminated, "discount": discount}
+        if self.safe is not None:
+            batch["safe"] = self.safe[streams, index]
+        return batch
 
     # -- prioritised replay (Schaul et al. 2016, proportional variant) ---------------
 

@@ -74,18 +74,25 @@ class Collector:
     The sink has ReplayMemory's ``add_observation`` / ``add_transition``: the
     single-process trainer passes its memory, a distributed actor a recorder
     whose events the learner replays into its memory. Stream ``k`` is env ``k``.
+    With ``record_masks`` each observation's mask (the actions the env and the safety
+    layer allow) goes to the sink's ``set_mask`` too (``mask_loss`` learns from it).
     """
 
     def __init__(self, envs: gym.vector.VectorEnv, sink, rng: np.random.Generator,
-                 shield: SafetyShield | None = None) -> None:
+                 shield: SafetyShield | None = None, record_masks: bool = False) -> None:
         self.envs, self.sink, self.rng = envs, sink, rng
         self.n = envs.num_envs
         self.shield = shield  # explores and acts only among the actions it finds safe
+        self.record_masks = record_masks
 
     def _mask(self, obs: dict[str, np.ndarray], env_mask: np.ndarray) -> np.ndarray:
         if self.shield is None:
             return env_mask
-        return shielded(env_mask, self.shield.masks(obs["sensor"], obs["ego"]))
+        mask = shielded(env_mask, self.shield.masks(obs["sensor"], obs["ego"]))
+        if self.record_masks:  # of the observations just stored, one per stream
+            for k in range(self.n):
+                self.sink.set_mask(k, mask[k])
+        return mask
 
     def reset(self, seeds: list[int]) -> None:
         self.obs, infos = self.envs.reset(seed=seeds)
@@ -219,12 +226,14 @@ def train(cfg: DQNConfig, out: Path, resume: bool = False, init_from: str | None
         if resume:
             log(f"resuming {out} at step {run.step}: training on to {cfg.total_steps} steps"
                 f" (refilling the replay memory first, to step {run.observe_until})")
-        memory = ReplayMemory(cfg.buffer_size, run.signature, cfg.num_envs)
+        memory = ReplayMemory(cfg.buffer_size, run.signature, cfg.num_envs,
+                              masks=run.n_actions if cfg.mask_loss else 0)
         tlog = TrainingLog(out, resume=resume, resume_step=run.step if resume else None)
         log(f"replay memory: {memory.bytes_per_transition():.0f} bytes per transition, "
             f"{memory.bytes_per_transition() * cfg.buffer_size / 2**20:.0f} MiB for "
             f"{cfg.buffer_size} transitions")
-        collector = Collector(envs, memory, run.rng, make_shield(cfg))
+        collector = Collector(envs, memory, run.rng, make_shield(cfg),
+                              record_masks=bool(cfg.mask_loss))
         collector.reset([cfg.seed * 1000 + run.episode + k for k in range(cfg.num_envs)])
         epsilon = 1.0
         learning = start_learning(run, memory, cfg.num_envs, lambda: make_network(

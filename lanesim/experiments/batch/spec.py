@@ -168,16 +168,17 @@ def default_timeout_s(config: dict) -> float:
 
 
 def checkpoint_hashes(agents: tuple[str, ...]) -> dict[str, str]:
-    """sha256 of the checkpoint file of each ``dqn:PATH`` agent (part of the identity;
-    the bundled models' files are fingerprinted with the other inputs in the manifest)."""
-    from lanesim.agents.registry import parse_spec
+    """sha256 of the checkpoint file of each ``dqn:PATH`` / ``dqn_nolayer:PATH`` agent
+    (part of the identity; the bundled models' files are fingerprinted with the other
+    inputs in the manifest)."""
+    from lanesim.agents.registry import PATH_AGENTS, parse_spec
     from lanesim.experiments.batch.fingerprint import checkpoint_file
     from lanesim.sim.roads import sha256_file
 
     hashes = {}
     for agent in agents:
         name, arg = parse_spec(agent)
-        checkpoint = checkpoint_file(agent) if name == "dqn" and arg else None
+        checkpoint = checkpoint_file(agent) if name in PATH_AGENTS and arg else None
         if checkpoint is not None and checkpoint.path.is_file():
             hashes[agent] = sha256_file(checkpoint.path)
     return hashes
