@@ -21,11 +21,15 @@ process; writes ``runs/safe_alone`` (not bundled;
 (``--egos 4``); writes ``runs/bundled_group`` (not bundled; the many-egos results page
 compares it with ``dqn``).
 
+``--model dqn_egos``: the ``dqn`` recipe on four spread egos of one SUMO
+(``--vector-env egos``, no env workers); writes ``runs/bundled_egos`` (not bundled;
+``docs/results/dqn-retrain.md`` compares it with the worker-process models).
+
 ``--no-copy`` trains into ``--out`` and leaves the bundled file as it is, also at the
 model's own seed (a retraining study: ``docs/results/dqn-retrain.md``).
 
 The wall time is printed at the end. Run:
-``.venv/bin/python scripts/train_bundled.py [--model dqn|safe|safe_alone|group]``.
+``.venv/bin/python scripts/train_bundled.py [--model dqn|safe|safe_alone|group|dqn_egos]``.
 """
 
 from __future__ import annotations
@@ -37,13 +41,14 @@ import time
 from pathlib import Path
 
 from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT, SAFE_CHECKPOINT
-from lanesim.agents.dqn.recipes import GROUP, GUARDED, SAFE, SAFE_ALONE
+from lanesim.agents.dqn.recipes import GROUP, GUARDED, SAFE, SAFE_ALONE, SPREAD
 from lanesim.agents.dqn.train import train
 
 MODELS = {"dqn": (GUARDED, Path("runs/bundled"), BUNDLED_CHECKPOINT),
           "safe": (SAFE, Path("runs/bundled_safe"), SAFE_CHECKPOINT),
           "safe_alone": (SAFE_ALONE, Path("runs/safe_alone"), None),
-          "group": (GROUP, Path("runs/bundled_group"), None)}
+          "group": (GROUP, Path("runs/bundled_group"), None),
+          "dqn_egos": (SPREAD, Path("runs/bundled_egos"), None)}
 #: The models that start from the guarded ``dqn``'s weights (the curriculum).
 FROM_GUARDED = ("safe", "safe_alone")
 

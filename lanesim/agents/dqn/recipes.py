@@ -11,7 +11,9 @@ transitions in one replay memory); it is not bundled. :data:`SAFE_ALONE` is
 :data:`SAFE` with the safety layer also taught to the network (``mask_loss``: each
 replayed state's masked actions are pushed a margin below its best safe one), so that
 the network alone drives safely; one env in this process; it is not
-bundled (``docs/results/dqn-safe-alone.md``).
+bundled (``docs/results/dqn-safe-alone.md``). :data:`SPREAD` is :data:`GUARDED` trained
+on four spread egos of one SUMO (``--vector-env egos``: one process, no env workers;
+``docs/results/dqn-retrain.md``); it is not bundled.
 """
 
 from __future__ import annotations
@@ -32,3 +34,5 @@ SAFE = dataclasses.replace(
     epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
 SAFE_ALONE = dataclasses.replace(SAFE, num_envs=1, mask_loss=1.0, mask_margin=1.0)
 GROUP = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="together")
+SPREAD = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="spread",
+                             checkpoint_every=50_000)
