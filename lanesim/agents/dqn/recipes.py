@@ -32,7 +32,7 @@ GUARDED = DQNConfig(
 SAFE = dataclasses.replace(
     GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
     epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
-SAFE_ALONE = dataclasses.replace(SAFE, num_envs=1, mask_loss=1.0, mask_margin=1.0)
+SAFE_ALONE = dataclasses.replace(SAFE, num_envs=1, mask_loss=1.0, mask_margin=0.1)
 GROUP = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="together")
 SPREAD = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="spread",
                              checkpoint_every=50_000)
