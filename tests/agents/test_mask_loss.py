@@ -101,7 +101,8 @@ def test_the_memory_keeps_the_mask_each_observation_was_acted_under(dense_short)
 
 @pytest.mark.sumo
 def test_a_run_with_mask_loss_trains_and_drives_with_or_without_its_layer(tmp_path,
-                                                                         dense_short):
+                                                                         dense_short,
+                                                                         monkeypatch):
     from lanesim.agents.dqn.checkpoint import load_checkpoint
     from lanesim.agents.dqn.learner import Learner
     from lanesim.agents.dqn.train import train
@@ -120,11 +121,8 @@ def test_a_run_with_mask_loss_trains_and_drives_with_or_without_its_layer(tmp_pa
                     buffer_size=500, batch_size=8, target_update_steps=40,
                     checkpoint_every=160, test_episodes=0, seed=3, safety="none",
                     shield=True, mask_loss=1.0, learning_rate=1e-3)
-    Learner.update = spy
-    try:
-        ckpt = train(cfg, tmp_path / "run", quiet=True, log=lambda *_: None)
-    finally:
-        Learner.update = original
+    monkeypatch.setattr(Learner, "update", spy)
+    ckpt = train(cfg, tmp_path / "run", quiet=True, log=lambda *_: None)
     state = load_checkpoint(ckpt)
     assert state["config"]["mask_loss"] == 1.0 and "shield" in state
     assert len(margins) == 30 and np.mean(margins[-10:]) < np.mean(margins[:10])
