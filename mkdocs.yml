@@ -117,6 +117,7 @@ nav:
       - Bundled DQN vs baselines: results/dqn-vs-baselines.md
       - Retraining dqn on the shipped settings: results/dqn-retrain.md
       - Driving without SUMO's guard (dqn_safe): results/dqn-safe.md
+      - A network safe on its own (mask loss): results/dqn-safe-alone.md
       - The observation study: results/observation-study.md
       - Distributed training: results/distributed.md
       - Lane detection: results/lane-detection.md
