@@ -75,39 +75,3 @@ def runs(keys: np.ndarray) -> list[tuple[int, int]]:
     bounds = [0, *cuts.tolist(), len(keys)]
     return list(zip(bounds[:-1], bounds[1:], strict=True))
 
-
-#: numpy sums runs of up to this many floats with eight partial sums, longer ones halved.
-_PAIRWISE_BLOCK = 128
-
-
-def _pairwise_sum(v: list[float], lo: int, n: int) -> float:
-    if n < 8:
-        total = 0.0
-        for i in range(lo, lo + n):
-            total += v[i]
-        return total
-    if n <= _PAIRWISE_BLOCK:
-        r0, r1, r2, r3, r4, r5, r6, r7 = v[lo:lo + 8]
-        end = lo + n - n % 8
-        for i in range(lo + 8, end, 8):
-            r0 += v[i]
-            r1 += v[i + 1]
-            r2 += v[i + 2]
-            r3 += v[i + 3]
-            r4 += v[i + 4]
-            r5 += v[i + 5]
-            r6 += v[i + 6]
-            r7 += v[i + 7]
-        total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        for i in range(end, lo + n):
-            total += v[i]
-        return total
-    half = n // 2
-    half -= half % 8
-    return _pairwise_sum(v, lo, half) + _pairwise_sum(v, lo + half, n - half)
-
-
-def mean_of(values: list[float]) -> float:
-    """``float(np.mean(values))`` bit for bit (numpy's pairwise summation), for the short
-    lists of the window's upkeep: a tenth of the time, without making an array."""
-    return _pairwise_sum(values, 0, len(values)) / len(values)

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lanesim.core.scenario import WindowConfig
-from lanesim.sim.ghosts import Ghosts, mean_of, nearest_span, runs
+from lanesim.sim.ghosts import Ghosts, nearest_span, runs
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.route import RouteCoordinates
 from lanesim.sim.sumo import EgoState, Simulation
@@ -225,7 +225,7 @@ class TrafficWindow:
         s, edge, key = self._locate_ghosts()
         nearest, _ = nearest_span(s, rears, fronts)
         self._relax_ghosts(key, nearest,
-                           {k: mean_of(v) for k, v in lane_speeds.items()}, dt)
+                           {k: float(np.mean(v)) for k, v in lane_speeds.items()}, dt)
         self._queue_ghosts(s, key)  # moves ghosts (and s) back behind the ghost ahead
         self._follow_ghosts(near_front, s, key)
         _, distance = nearest_span(s, rears, fronts)

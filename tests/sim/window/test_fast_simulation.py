@@ -285,13 +285,3 @@ def test_with_several_windows_a_ghost_drifts_to_its_nearest_windows_lane_speed()
     assert ghosts.speed_mps[0] == pytest.approx(10.0 + 10.0 * rate)
     assert ghosts.speed_mps[1] == pytest.approx(10.0 + 20.0 * rate)
 
-
-def test_the_upkeeps_lane_mean_is_numpys_mean_bit_for_bit():
-    from lanesim.sim.ghosts import mean_of
-
-    rng = np.random.default_rng(11)
-    # runs up to one block, past it (halved), and long ones; speeds and odd magnitudes
-    for n in [*range(1, 140), 255, 256, 257, 1000, 1777]:
-        for scale in (1.0, 1e-3, 1e3):
-            values = (rng.uniform(0.0, 40.0, n) * scale).tolist()
-            assert mean_of(values) == float(np.mean(values)), (n, scale)
