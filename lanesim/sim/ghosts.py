@@ -74,4 +74,3 @@ def runs(keys: np.ndarray) -> list[tuple[int, int]]:
     cuts = np.flatnonzero(keys[1:] != keys[:-1]) + 1
     bounds = [0, *cuts.tolist(), len(keys)]
     return list(zip(bounds[:-1], bounds[1:], strict=True))
-
