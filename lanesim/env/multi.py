@@ -282,9 +282,12 @@ class ManyEgos:
         sent = {ego: self.episodes[ego].apply(actions[ego], self._sim) for ego in live}
         snaps = self._sim.advance_egos(sc.steps_per_decision, tuple(live))
         self.places.claims = {}
+        pairs = [(snaps[ego].ego, snaps[ego].neighbours) for ego in live
+                 if snaps[ego].ego is not None]
         if sc.observation.sensor:  # every ego's rays in one pass (read back per ego)
-            self.sensor.prefetch([(snaps[ego].ego, snaps[ego].neighbours) for ego in live
-                                  if snaps[ego].ego is not None])
+            self.sensor.prefetch(pairs)
+        if self.views.image_renderer is not None:  # every image's vehicles placed at once
+            self.views.image_renderer.prefetch(pairs)
         results = {ego: self.episodes[ego].finish(snaps[ego], *sent[ego]) for ego in live}
         mode = self.ego_driver.control_mode(sc.ego.safety)
         for ego in sorted(self._pending):

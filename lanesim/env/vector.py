@@ -29,6 +29,41 @@ from gymnasium.vector.utils import batch_space
 from lanesim.env.multi import ManyEgos
 
 
+def batch_infos(infos: list[dict]) -> dict[str, Any]:
+    """The sub-envs' info dicts as one, the layout Gymnasium's ``VectorEnv._add_info``
+    builds one sub-env at a time (per key an array over the sub-envs, typed by the first
+    sub-env that has it, and a ``_key`` mask of those that have it; dicts recursively;
+    ``final_obs`` an object array), built in one pass per key."""
+    n = len(infos)
+    columns: dict[str, list[tuple[int, Any]]] = {}
+    for i, info in enumerate(infos):
+        for key, value in info.items():
+            columns.setdefault(key, []).append((i, value))
+    out: dict[str, Any] = {}
+    for key, items in columns.items():
+        first = items[0][1]
+        if key != "final_obs" and isinstance(first, dict):
+            subs: list[dict] = [{} for _ in range(n)]
+            for i, value in items:
+                subs[i] = value
+            array = batch_infos(subs)
+        else:
+            if key == "final_obs":
+                array = np.full(n, fill_value=None, dtype=object)
+            elif type(first) in (int, float, bool) or isinstance(first, np.number):
+                array = np.zeros(n, dtype=type(first))
+            elif isinstance(first, np.ndarray):
+                array = np.zeros((n, *first.shape), dtype=first.dtype)
+            else:
+                array = np.full(n, fill_value=None, dtype=object)
+            for i, value in items:
+                array[i] = value
+        mask = np.zeros(n, dtype=np.bool_)
+        mask[[i for i, _ in items]] = True
+        out[key], out[f"_{key}"] = array, mask
+    return out
+
+
 class LanesimVectorEnv(VectorEnv):
     """``num_envs`` egos of one SUMO as a Gymnasium vector env (see the module doc).
 
@@ -57,13 +92,8 @@ class LanesimVectorEnv(VectorEnv):
         if isinstance(seed, list | tuple):  # one simulation: the first seed is its seed
             seed = seed[0] if seed else None
         results = self.egos.reset(seed)
-        infos: dict[str, Any] = {}
-        self._last = []
-        for i, ego in enumerate(self.egos.ids):
-            obs, info = results[ego]
-            self._last.append(obs)
-            infos = self._add_info(infos, info, i)
-        return self._stack(self._last), infos
+        self._last = [results[ego][0] for ego in self.egos.ids]
+        return self._stack(self._last), batch_infos([results[ego][1] for ego in self.egos.ids])
 
     def step(self, actions):
         actions = np.asarray(actions).reshape(self.num_envs)
@@ -74,7 +104,7 @@ class LanesimVectorEnv(VectorEnv):
         rewards = np.zeros(self.num_envs, dtype=np.float64)
         terminations = np.zeros(self.num_envs, dtype=bool)
         truncations = np.zeros(self.num_envs, dtype=bool)
-        infos: dict[str, Any] = {}
+        infos: list[dict] = []
         for i, ego in enumerate(ids):
             if ego in results:
                 obs, rewards[i], terminations[i], truncations[i], info = results[ego]
@@ -82,10 +112,11 @@ class LanesimVectorEnv(VectorEnv):
             else:  # still waiting for SUMO to insert it: any action will do
                 info = {"respawning": True,
                         "action_mask": np.ones(self.single_action_space.n, np.int8)}
-            infos = self._add_info(infos, info, i)
+            infos.append(info)
             if terminations[i] or truncations[i]:
                 self.egos.respawn(ego)
-        return self._stack(self._last), rewards, terminations, truncations, infos
+        return (self._stack(self._last), rewards, terminations, truncations,
+                batch_infos(infos))
 
     def _stack(self, observations: list[dict]) -> dict[str, np.ndarray]:
         return {key: np.stack([obs[key] for obs in observations])

@@ -156,6 +156,7 @@ class BirdsEyeRenderer:
         self._type_colour: dict[str, RGB] = {}
         self._ego_quads: dict[tuple[float, float], np.ndarray] = {}
         self._occluder_lines: np.ndarray | None = None
+        self._placed: dict[tuple[int, int], tuple] = {}  # prefetch(): vehicles to draw
         self.reseed(opt.augment.seed)
 
     def reseed(self, seed: int) -> None:
@@ -257,7 +258,7 @@ class BirdsEyeRenderer:
                                borderMode=cv2.BORDER_CONSTANT,
                                borderValue=self.options.background_rgb)
         if neighbours is not None and len(neighbours):
-            self._draw_vehicles(frame, neighbours, cx, cy, heading)
+            self._draw_vehicles(frame, neighbours, cx, cy, heading, ego, view_heading_deg)
         aug = self.options.augment
         if aug.occluders:
             self._draw_occluders(frame, cx, cy, heading)
@@ -280,25 +281,58 @@ class BirdsEyeRenderer:
             cv2.fillConvexPoly(frame, np.rint(px * _ONE).astype(np.int32),
                                truck_rgb if truck else self.options.car_rgb, cv2.LINE_AA, _SHIFT)
 
-    def _draw_vehicles(self, frame: np.ndarray, nb: Neighbours, cx: float, cy: float,
-                       heading: float) -> None:
+    def prefetch(self, pairs: list[tuple[EgoState, Neighbours | None]]) -> None:
+        """Place the vehicles of many egos' frames at once (one SUMO with many egos): the
+        next :meth:`render` of each (ego, neighbours) pair, the very objects, in its own
+        heading-up view, draws them from here. One vectorised pass over every ego's
+        vehicles instead of a dozen small numpy calls per frame; the frames equal
+        :meth:`render`'s. Placements not drawn are dropped at the next prefetch."""
+        self._placed = {}
+        pairs = [(ego, nb) for ego, nb in pairs if nb is not None and len(nb)]
+        if not pairs:
+            return
+        counts = [len(nb) for _, nb in pairs]
+        owner = np.repeat(np.arange(len(pairs)), counts)
+        heading = np.array([math.radians(ego.angle_deg) for ego, _ in pairs])
+        sin = np.array([math.sin(h) for h in heading])  # as render(): math, not numpy
+        cos = np.array([math.cos(h) for h in heading])
+        cx = np.array([ego.centre_m[0] for ego, _ in pairs])
+        cy = np.array([ego.centre_m[1] for ego, _ in pairs])
+        fixed, seen = self._vehicle_quads(
+            np.concatenate([nb.angle_deg for _, nb in pairs]),
+            np.concatenate([nb.front_xy_m for _, nb in pairs]),
+            np.concatenate([nb.length_m for _, nb in pairs]),
+            np.concatenate([nb.width_m for _, nb in pairs]),
+            cx[owner], cy[owner], heading[owner], sin[owner], cos[owner])
+        start = 0
+        for (ego, nb), n in zip(pairs, counts, strict=True):
+            self._placed[id(ego), id(nb)] = (ego, nb, fixed[start:start + n],
+                                             seen[start:start + n])
+            start += n
+
+    def _vehicle_quads(self, angle_deg, front_xy_m, length_m, width_m, cx, cy, heading,
+                       sin, cos) -> tuple[np.ndarray, np.ndarray]:
+        """Vehicles' corners in frame pixels (fixed point, (n, 4, 2) int32) and which
+        reach into the frame. The view's centre and heading (with its sin and cos) are
+        floats, or arrays with a value per vehicle (many egos' frames at once)."""
         ppm_u, ppm_v = 1.0 / self._mpp_u, 1.0 / self._mpp_v
         # Everything in frame pixels: the vehicle's heading relative to the ego's
         # gives its axes there (ahead = (sin, -cos), right = (cos, sin), v down),
         # each component at its axis' scale.
-        rel = np.radians(nb.angle_deg) - heading
+        rel = np.radians(angle_deg) - heading
         sin_rel, cos_rel = np.sin(rel), np.cos(rel)
-        front_px = self._to_pixel(nb.front_xy_m, cx, cy, heading)
-        ahead_u = sin_rel * (nb.length_m * (ppm_u / 2))
-        ahead_v = -cos_rel * (nb.length_m * (ppm_v / 2))
-        right_u = cos_rel * (nb.width_m * (ppm_u / 2))
-        right_v = sin_rel * (nb.width_m * (ppm_v / 2))
+        dx, dy = front_xy_m[:, 0] - cx, front_xy_m[:, 1] - cy
+        front_px = np.empty(front_xy_m.shape)
+        front_px[:, 0] = self._ego_u + (dx * cos - dy * sin) * ppm_u
+        front_px[:, 1] = self._ego_v - (dx * sin + dy * cos) * ppm_v
         # Corners in drawing order: front-left, front-right, back-right, back-left
         # (the front point is the centre + ahead).
         ahead = np.empty(front_px.shape)
-        ahead[:, 0], ahead[:, 1] = ahead_u, ahead_v
+        ahead[:, 0] = sin_rel * (length_m * (ppm_u / 2))
+        ahead[:, 1] = -cos_rel * (length_m * (ppm_v / 2))
         right = np.empty(front_px.shape)
-        right[:, 0], right[:, 1] = right_u, right_v
+        right[:, 0] = cos_rel * (width_m * (ppm_u / 2))
+        right[:, 1] = sin_rel * (width_m * (ppm_v / 2))
         quads = (front_px[:, None, :] + _AHEAD_STEPS[:, None] * ahead[:, None, :]
                  + _RIGHT_STEPS[:, None] * right[:, None, :])
         fixed = np.rint(quads * _ONE).astype(np.int32)
@@ -306,8 +340,21 @@ class BirdsEyeRenderer:
         # reaches a pixel beyond the box): the context range is wider than the view.
         low, high = fixed.min(axis=1), fixed.max(axis=1)
         edge = 2 * _ONE
-        size = np.array([frame.shape[1], frame.shape[0]]) * _ONE + edge  # (u, v) limits
-        seen = ((high >= -edge) & (low < size)).all(axis=1)
+        limit = self.size_px * _ONE + edge  # the frame is square: the same (u, v) limits
+        seen = ((high >= -edge) & (low < limit)).all(axis=1)
+        return fixed, seen
+
+    def _draw_vehicles(self, frame: np.ndarray, nb: Neighbours, cx: float, cy: float,
+                       heading: float, ego: EgoState, view_heading_deg: float | None) -> None:
+        placed = self._placed.pop((id(ego), id(nb)), None)
+        if placed is not None and placed[0] is ego and placed[1] is nb \
+                and view_heading_deg is None:
+            fixed, seen = placed[2], placed[3]
+        else:
+            fixed, seen = self._vehicle_quads(
+                np.asarray(nb.angle_deg), np.asarray(nb.front_xy_m, dtype=float).reshape(-1, 2),
+                np.asarray(nb.length_m), np.asarray(nb.width_m), cx, cy, heading,
+                math.sin(heading), math.cos(heading))
         colour_of = self._colour_of
         for i in np.flatnonzero(seen).tolist():
             # One call per vehicle: a single fillPoly over overlapping vehicles

@@ -17,7 +17,7 @@ from lanesim.core.errors import LanesimError
 from lanesim.env.actions import Action
 from lanesim.env.multi import ManyEgos
 from lanesim.env.parallel import LanesimParallelEnv
-from lanesim.env.vector import LanesimVectorEnv
+from lanesim.env.vector import LanesimVectorEnv, batch_infos
 from tests.roads import build_straight_road
 
 pytestmark = pytest.mark.sumo  # every test here runs SUMO
@@ -314,3 +314,48 @@ def test_a_group_episode_writes_one_row_per_ego_with_the_groups_columns(tmp_path
     assert rows["min_ego_gap_m"].iloc[0] > 0 and (rows["ego_collisions"] == 0).all()
     report = run_cli("report", str(out))  # the egos' rows share a key but none repeats
     assert report.status == 0 and "warning" not in report.err, report.err
+
+
+def assert_same_infos(ours: dict, gyms: dict) -> None:
+    assert list(ours) == list(gyms)
+    for key, value in gyms.items():
+        if isinstance(value, dict):
+            assert_same_infos(ours[key], value)
+            continue
+        assert ours[key].dtype == value.dtype and ours[key].shape == value.shape, key
+        if value.dtype == object:
+            for a, b in zip(ours[key], value, strict=True):
+                assert type(a) is type(b) and np.array_equal(np.asarray(a), np.asarray(b)), key
+        else:
+            np.testing.assert_array_equal(ours[key], value, err_msg=key)
+
+
+def test_the_vector_envs_infos_are_laid_out_as_gymnasiums_add_info_lays_them():
+    venv = LanesimVectorEnv(3, "highway3/dense", overrides=short(**SENSOR_ONLY))
+    egos, ids = venv.egos, venv.egos.ids
+    rng = np.random.default_rng(1)
+
+    def check(infos: list[dict]) -> None:
+        built: dict = {}
+        for i, info in enumerate(infos):
+            built = venv._add_info(built, info, i)
+        assert_same_infos(batch_infos(infos), built)
+
+    try:
+        results = egos.reset(seed=4)
+        check([results[ego][1] for ego in ids])
+        ended = respawned = 0
+        for _ in range(50):
+            live = egos.live
+            results = egos.step({ego: int(rng.integers(0, 5)) for ego in live})
+            infos = [results[ego][4] if ego in results else {"respawning": True}
+                     for ego in ids]
+            check(infos)
+            respawned += sum("respawned" in info for info in infos)
+            for ego in ids:
+                if ego in results and (results[ego][2] or results[ego][3]):
+                    ended += 1
+                    egos.respawn(ego)
+        assert ended >= 3 and respawned >= 3  # ends (KPI rows) and new episodes both met
+    finally:
+        venv.close()

@@ -12,7 +12,7 @@ import pytest
 from lanesim.core.bundled import bundled_net_path
 from lanesim.core.errors import LanesimError
 from lanesim.core.scenario import load_scenario
-from lanesim.observe.render import RenderOptions, gray, observation_renderer
+from lanesim.observe.render import BirdsEyeRenderer, RenderOptions, gray, observation_renderer
 from lanesim.sim.network import RoadNetwork
 from tests.scene import ego_at, ego_on_lane, relative, vehicles
 
@@ -166,3 +166,32 @@ def test_keys_are_listed_and_reach_covers_the_image(run_cli):
     long = load_scenario("highway3/dense", {"observation": {
         "image_across_m": 30.0, "image_along_m": 200.0, "image_ahead_fraction": 0.75}})
     assert long.observation.reach_m == pytest.approx(np.hypot(15.0, 150.0))
+
+
+def test_many_egos_frames_placed_at_once_equal_one_by_one(straight):
+    """prefetch() (one SUMO, many egos): the frames of render(), byte for byte, for the
+    observation image and the full frame, egos with vehicles around, with none and with
+    vehicles partly outside the frame; a road_up view ignores the placement."""
+    rng = np.random.default_rng(3)
+    lane_y = straight.edges["e"].lanes[1].shape[0, 1]
+    pairs = []
+    for k in range(6):
+        ego = ego_at((300.0 + 200.0 * k, lane_y + rng.uniform(-1, 1)), 90.0 + rng.uniform(-5, 5))
+        around = [(relative(ego, rng.uniform(-90, 90), rng.uniform(-9, 9)),
+                   90.0 + rng.uniform(-10, 10), 4.5, 1.8, ("car", "truck")[j % 2])
+                  for j in range(k * 3)]
+        pairs.append((ego, vehicles(*around) if around else None))
+    for make in (lambda: observation_renderer(straight, OPT, SIZE, ACROSS_M, ALONG_M, AHEAD),
+                 lambda: BirdsEyeRenderer(straight, OPT)):
+        one_by_one, at_once = make(), make()
+        expected = [one_by_one.render(ego, nb) for ego, nb in pairs]
+        at_once.prefetch(pairs)
+        got = [at_once.render(ego, nb) for ego, nb in pairs]
+        assert not at_once._placed  # each placement drawn once
+        for e, g in zip(expected, got, strict=True):
+            assert np.array_equal(e, g)
+        assert any(e.std() > 0 for e in expected)
+        at_once.prefetch(pairs)
+        ego, nb = pairs[-1]
+        assert np.array_equal(at_once.render(ego, nb, view_heading_deg=90.0),
+                              one_by_one.render(ego, nb, view_heading_deg=90.0))
