@@ -47,6 +47,11 @@ def batch_infos(infos: list[dict]) -> dict[str, Any]:
             for i, value in items:
                 subs[i] = value
             array = batch_infos(subs)
+        elif len(items) == n and key != "final_obs" and (
+                type(first) in (int, float, bool) or isinstance(first, np.number | np.ndarray)):
+            # every sub-env has it (the usual case): one array from the values in order
+            dtype = first.dtype if isinstance(first, np.ndarray) else type(first)
+            array = np.array([value for _, value in items], dtype=dtype)
         else:
             if key == "final_obs":
                 array = np.full(n, fill_value=None, dtype=object)
