@@ -14,6 +14,13 @@ the network alone drives safely; one env in this process; it is not
 bundled (``docs/results/dqn-safe-alone.md``). :data:`SPREAD` is :data:`GUARDED` trained
 on four spread egos of one SUMO (``--vector-env egos``: one process, no env workers;
 ``docs/results/dqn-retrain.md``); it is not bundled.
+
+:data:`ABLATION` is the component ablation (``studies/dqn_ablation.py``,
+``docs/results/dqn-ablation.md``): :data:`GUARDED` with one env in this process (so two
+trainings share the 2 cores, one each) as the base, and the base with one part changed:
+prioritised replay, 3-step returns, the kinematics table as a set
+(:class:`~lanesim.agents.dqn.networks.SetEncoder`) fused with the sensor branch, or
+four times the training steps.
 """
 
 from __future__ import annotations
@@ -36,3 +43,14 @@ SAFE_ALONE = dataclasses.replace(SAFE, num_envs=1, mask_loss=1.0, mask_margin=0.
 GROUP = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="together")
 SPREAD = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="spread",
                              checkpoint_every=50_000)
+
+ABLATION_BASE = dataclasses.replace(GUARDED, num_envs=1)
+ABLATION = {
+    "base": ABLATION_BASE,
+    "per": dataclasses.replace(ABLATION_BASE, per=True),
+    "nstep3": dataclasses.replace(ABLATION_BASE, n_step=3),
+    "deepset": dataclasses.replace(ABLATION_BASE, obs="sensor+kinematics",
+                                   kinematics_encoder="deepset"),
+    # the base with four times the steps (and the same exploration schedule, stretched)
+    "long": dataclasses.replace(ABLATION_BASE, total_steps=600_000, checkpoint_every=50_000),
+}
