@@ -116,6 +116,7 @@ nav:
       - Batches, local and Ray: results/batches.md
       - Bundled DQN vs baselines: results/dqn-vs-baselines.md
       - Retraining dqn on the shipped settings: results/dqn-retrain.md
+      - "The DQN's parts, one at a time": results/dqn-ablation.md
       - Driving without SUMO's guard (dqn_safe): results/dqn-safe.md
       - A network safe on its own (mask loss): results/dqn-safe-alone.md
       - The observation study: results/observation-study.md

@@ -1,10 +1,10 @@
 """The DQN's parts, one at a time, across training seeds: train, then compare paired.
 
 The variants are :data:`lanesim.agents.dqn.recipes.ABLATION` (the guarded recipe with
-one env in this process, and that base with prioritised replay, 3-step returns, or the
-kinematics table as a set fused with the sensor branch). Each is trained with every
-``--seeds`` training seed; ``--jobs`` trainings run at once (one core each). A
-finished training (its ``done.json``) is not trained again.
+one env in this process, and that base with prioritised replay, 3-step returns, the
+kinematics table as a set fused with the sensor branch, or four times the steps). Each
+is trained with every ``--seeds`` training seed; ``--jobs`` trainings run at once (one
+core each). A finished training (its ``done.json``) is not trained again.
 
 Then ``lanesim batch studies/specs/dqn_ablation.toml`` drives every model, ``sumo`` and
 ``keep_lane`` on the same 200 held-out seeds, and ``summary`` prints the tables of
@@ -12,7 +12,8 @@ Then ``lanesim batch studies/specs/dqn_ablation.toml`` drives every model, ``sum
 the same training seed, paired per held-out seed (95 % t interval), and across training
 seeds (the mean of the per-seed ratios, 95 % t interval over the training seeds)::
 
-    .venv/bin/python studies/dqn_ablation.py train --jobs 2
+    .venv/bin/python studies/dqn_ablation.py train --jobs 2 --variants base per nstep3 deepset
+    .venv/bin/python studies/dqn_ablation.py train --jobs 1 --variants long --seeds 7
     .venv/bin/lanesim batch studies/specs/dqn_ablation.toml --workers 2
     .venv/bin/python studies/dqn_ablation.py summary
     .venv/bin/python studies/dqn_ablation.py curves    # docs/images/dqn_ablation_curves.png
@@ -103,8 +104,8 @@ def summary(eval_dir: Path, out: Path, variants: list[str], seeds: list[int]) ->
         if agent not in speed:
             continue
         base = f"dqn:{model_dir(out, 'base', k) / 'checkpoint.pt'}"
-        to_sumo = _t_interval((speed[agent] / speed["sumo"]).to_numpy())
-        to_base = (_t_interval((speed[agent] / speed[base]).to_numpy())
+        to_sumo = _t_interval((speed[agent] / speed["sumo"]).dropna().to_numpy())
+        to_base = (_t_interval((speed[agent] / speed[base]).dropna().to_numpy())
                    if v != "base" and base in speed else None)
         by_variant.setdefault(v, []).append(to_sumo[0])
         minutes = f"{wall[(v, k)] / 60:.1f} min" if (v, k) in wall else "–"
@@ -126,29 +127,42 @@ def summary(eval_dir: Path, out: Path, variants: list[str], seeds: list[int]) ->
 
 def curves(out: Path, variants: list[str], seeds: list[int], path: Path) -> Path:
     """Training curves: each training's episode speed (mean of the last 25 episodes)
-    against env steps, a colour per variant, a line per training seed."""
+    against env steps, a colour per variant, a line per training seed; the 150k-step
+    variants on the left, ``long`` with the base at the same seed on the right."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=120)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for colour, v in zip(colours, variants, strict=False):
-        for j, k in enumerate(seeds):
-            csv = model_dir(out, v, k) / "training.csv"
-            if not csv.exists():
-                continue
-            rows = pd.read_csv(csv)
-            rows = rows[rows["phase"] != "test"]
-            smooth = rows["avg_speed_kmh"].rolling(25, min_periods=5).mean()
-            ax.plot(rows["step"], smooth, color=colour, lw=1.2, alpha=0.85,
-                    label=v if j == 0 else None)
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("episode mean speed, km/h (last 25 episodes)")
-    ax.set_title("DQN ablation on highway3/dense: a line per training seed (7, 8, 9)")
-    ax.grid(alpha=0.3)
-    ax.legend()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=120,
+                             gridspec_kw={"width_ratios": [1, 1.4]})
+    colours = dict(zip(ABLATION, plt.rcParams["axes.prop_cycle"].by_key()["color"],
+                       strict=False))
+
+    def draw(ax, v: str, k: int, label: str | None) -> None:
+        csv = model_dir(out, v, k) / "training.csv"
+        if not csv.exists():
+            return
+        rows = pd.read_csv(csv)
+        rows = rows[rows["phase"] != "test"]
+        smooth = rows["avg_speed_kmh"].rolling(25, min_periods=5).mean()
+        ax.plot(rows["step"], smooth, color=colours[v], lw=1.0, alpha=0.85, label=label)
+
+    for v in variants:
+        if v != "long":
+            for j, k in enumerate(seeds):
+                draw(axes[0], v, k, v if j == 0 else None)
+    for v in ("base", "long"):
+        if v in variants:
+            draw(axes[1], v, seeds[0], f"{v}, seed {seeds[0]}")
+    axes[0].set_title("150,000 steps: a line per training seed")
+    axes[1].set_title("four times the steps")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right")
+    axes[0].set_ylabel("episode mean speed, km/h\n(mean of the last 25 training episodes)")
+    fig.suptitle("DQN ablation on highway3/dense: training episodes (exploring)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
