@@ -79,3 +79,19 @@ def vehicles(*specs) -> Neighbours:
         width_m=np.array([s[3] for s in specs], dtype=float),
         lane_index=np.zeros(n, dtype=int), lane_pos_m=np.zeros(n),
         road_ids=("e",) * n, type_ids=tuple(s[4] if len(s) > 4 else "car" for s in specs))
+
+
+def egos_in_traffic(lane_y: float, rng: np.random.Generator, *, per_ego: int, reach_m: float,
+                    left_m: float, length_m: float, width_m: float,
+                    types: tuple[str, ...] = ("car",)) -> list[tuple[EgoState, Neighbours | None]]:
+    """Six egos 200 m apart along a road heading east (centre line at ``lane_y``), ego
+    *k* with ``k · per_ego`` vehicles within ``reach_m`` ahead or behind and ``left_m``
+    to either side (types in turn), the first with none: many egos' inputs at once."""
+    pairs = []
+    for k in range(6):
+        ego = ego_at((300.0 + 200.0 * k, lane_y + rng.uniform(-1, 1)), 90.0 + rng.uniform(-5, 5))
+        around = [(relative(ego, rng.uniform(-reach_m, reach_m), rng.uniform(-left_m, left_m)),
+                   90.0 + rng.uniform(-10, 10), length_m, width_m, types[j % len(types)])
+                  for j in range(k * per_ego)]
+        pairs.append((ego, vehicles(*around) if around else None))
+    return pairs

@@ -14,7 +14,7 @@ from lanesim.core.errors import LanesimError
 from lanesim.core.scenario import load_scenario
 from lanesim.observe.render import BirdsEyeRenderer, RenderOptions, gray, observation_renderer
 from lanesim.sim.network import RoadNetwork
-from tests.scene import ego_at, ego_on_lane, relative, vehicles
+from tests.scene import ego_at, ego_on_lane, egos_in_traffic, relative, vehicles
 
 OPT = RenderOptions()
 SIZE = 80
@@ -172,15 +172,9 @@ def test_many_egos_frames_placed_at_once_equal_one_by_one(straight):
     """prefetch() (one SUMO, many egos): the frames of render(), byte for byte, for the
     observation image and the full frame, egos with vehicles around, with none and with
     vehicles partly outside the frame; a road_up view ignores the placement."""
-    rng = np.random.default_rng(3)
     lane_y = straight.edges["e"].lanes[1].shape[0, 1]
-    pairs = []
-    for k in range(6):
-        ego = ego_at((300.0 + 200.0 * k, lane_y + rng.uniform(-1, 1)), 90.0 + rng.uniform(-5, 5))
-        around = [(relative(ego, rng.uniform(-90, 90), rng.uniform(-9, 9)),
-                   90.0 + rng.uniform(-10, 10), 4.5, 1.8, ("car", "truck")[j % 2])
-                  for j in range(k * 3)]
-        pairs.append((ego, vehicles(*around) if around else None))
+    pairs = egos_in_traffic(lane_y, np.random.default_rng(3), per_ego=3, reach_m=90.0,
+                            left_m=9.0, length_m=4.5, width_m=1.8, types=("car", "truck"))
     for make in (lambda: observation_renderer(straight, OPT, SIZE, ACROSS_M, ALONG_M, AHEAD),
                  lambda: BirdsEyeRenderer(straight, OPT)):
         one_by_one, at_once = make(), make()

@@ -11,7 +11,7 @@ from lanesim.core.errors import LanesimError
 from lanesim.observe.sensor import RaySensor
 from lanesim.sim.network import RoadNetwork
 from lanesim.sim.sumo import Neighbours
-from tests.scene import ego_at, relative, vehicles
+from tests.scene import ego_at, egos_in_traffic, relative, vehicles
 
 RANGE_M = 100.0
 LANE_W = 3.2
@@ -131,14 +131,9 @@ def test_road_edges_need_a_network():
 def test_many_egos_read_at_once_equal_one_by_one(straight):
     """prefetch() (one SUMO, many egos): the readings of read(), bit for bit, for egos
     with vehicles around, nothing around, inside a vehicle and on the road's edges."""
-    rng = np.random.default_rng(7)
     lane_y = straight.edges["e"].lanes[1].shape[0, 1]
-    pairs = []
-    for k in range(6):
-        ego = ego_at((300.0 + 200.0 * k, lane_y + rng.uniform(-1, 1)), 90.0 + rng.uniform(-5, 5))
-        around = [(relative(ego, rng.uniform(-60, 60), rng.uniform(-8, 8)),
-                   90.0 + rng.uniform(-10, 10), CAR_LEN, CAR_WID) for _ in range(k * 2)]
-        pairs.append((ego, vehicles(*around) if around else None))
+    pairs = egos_in_traffic(lane_y, np.random.default_rng(7), per_ego=2, reach_m=60.0,
+                            left_m=8.0, length_m=CAR_LEN, width_m=CAR_WID)
     inside = ego_at((1800.0, lane_y), 90.0)
     pairs.append((inside, vehicles(((1800.5, lane_y), 90.0, CAR_LEN, CAR_WID))))
     for edges in (False, True):
