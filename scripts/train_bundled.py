@@ -17,6 +17,10 @@ network (``mask_loss``), so that it drives safely without the layer; one env in 
 process; writes ``runs/safe_alone`` (not bundled;
 ``docs/results/dqn-safe-alone.md``).
 
+``--model safe_taught``: ``safe_alone`` taught the action a keep-left rule picks among
+those the layer allows, not the layer's whole mask (``teacher = "keep_left"``); writes
+``runs/safe_taught`` (not bundled).
+
 ``--model group``: the ``dqn`` recipe trained on four egos driving together in one SUMO
 (``--egos 4``); writes ``runs/bundled_group`` (not bundled; the many-egos results page
 compares it with ``dqn``).
@@ -28,8 +32,8 @@ compares it with ``dqn``).
 ``--no-copy`` trains into ``--out`` and leaves the bundled file as it is, also at the
 model's own seed (a retraining study: ``docs/results/dqn-retrain.md``).
 
-The wall time is printed at the end. Run:
-``.venv/bin/python scripts/train_bundled.py [--model dqn|safe|safe_alone|group|dqn_egos]``.
+The wall time is printed at the end. Run: ``.venv/bin/python scripts/train_bundled.py
+[--model dqn|safe|safe_alone|safe_taught|group|dqn_egos]``.
 """
 
 from __future__ import annotations
@@ -41,16 +45,17 @@ import time
 from pathlib import Path
 
 from lanesim.agents.dqn.checkpoint import BUNDLED_CHECKPOINT, SAFE_CHECKPOINT
-from lanesim.agents.dqn.recipes import GROUP, GUARDED, SAFE, SAFE_ALONE, SPREAD
+from lanesim.agents.dqn.recipes import GROUP, GUARDED, SAFE, SAFE_ALONE, SAFE_TAUGHT, SPREAD
 from lanesim.agents.dqn.train import train
 
 MODELS = {"dqn": (GUARDED, Path("runs/bundled"), BUNDLED_CHECKPOINT),
           "safe": (SAFE, Path("runs/bundled_safe"), SAFE_CHECKPOINT),
           "safe_alone": (SAFE_ALONE, Path("runs/safe_alone"), None),
+          "safe_taught": (SAFE_TAUGHT, Path("runs/safe_taught"), None),
           "group": (GROUP, Path("runs/bundled_group"), None),
           "dqn_egos": (SPREAD, Path("runs/bundled_egos"), None)}
 #: The models that start from the guarded ``dqn``'s weights (the curriculum).
-FROM_GUARDED = ("safe", "safe_alone")
+FROM_GUARDED = ("safe", "safe_alone", "safe_taught")
 
 
 def main() -> None:
@@ -59,13 +64,14 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="run folder (default: per model)")
     parser.add_argument("--steps", type=int, help="steps (default: the model's)")
     parser.add_argument("--base", type=Path, default=BUNDLED_CHECKPOINT,
-                        help="--model safe / safe_alone: the guarded weights it starts from")
+                        help="--model safe / safe_alone / safe_taught: the guarded weights "
+                        "it starts from")
     parser.add_argument("--seed", type=int, help="training seed (default: the model's, 7); "
                         "another seed trains a variant without replacing the bundled file")
-    parser.add_argument("--mask-loss", type=float, help="--model safe_alone: the weight of "
-                        "the mask loss (default: the recipe's, 1)")
-    parser.add_argument("--mask-margin", type=float, help="--model safe_alone: its margin "
-                        "(default: the recipe's)")
+    parser.add_argument("--mask-loss", type=float, help="--model safe_alone / safe_taught: "
+                        "the weight of the mask loss (default: the recipe's, 1)")
+    parser.add_argument("--mask-margin", type=float, help="--model safe_alone / safe_taught: "
+                        "its margin (default: the recipe's)")
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--no-copy", action="store_true",
                         help="leave the bundled checkpoint file as it is (a retraining study)")

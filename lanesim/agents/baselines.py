@@ -7,6 +7,11 @@
   discretionary lane changes (only those its route forces where a lane ends).
 - ``random``: a uniformly random choice among the actions possible now
   (``info["action_mask"]``), from its own generator seeded at ``reset``.
+
+:func:`keep_left_actions` is a one-rule driver over any set of allowed actions: left,
+else faster, else idle, else slower. Among the actions the DQN's safety layer allows it
+drives ``highway3/dense`` about as fast as the bundled ``dqn`` (``docs/results``); the
+``keep_left`` teacher of the DQN's mask loss is this rule.
 """
 
 from __future__ import annotations
@@ -16,6 +21,18 @@ from typing import Any
 import numpy as np
 
 from lanesim.env.actions import Action
+
+#: :func:`keep_left_actions`' order of preference.
+KEEP_LEFT_ORDER = (Action.LANE_LEFT, Action.FASTER, Action.IDLE, Action.SLOWER)
+
+
+def keep_left_actions(allowed: np.ndarray) -> np.ndarray:
+    """The first of left, faster, idle, slower that ``allowed`` (bool (..., 5)) allows in
+    each row (slower where none is); int64 (...,)."""
+    order = np.asarray(KEEP_LEFT_ORDER)
+    picks = np.asarray(allowed, bool)[..., order]
+    return np.where(picks.any(axis=-1), order[picks.argmax(axis=-1)],
+                    int(Action.SLOWER)).astype(np.int64)
 
 
 class SumoDriver:

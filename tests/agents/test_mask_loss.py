@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from lanesim.agents.dqn.config import DQNConfig
-from lanesim.agents.dqn.learner import mask_margin_loss
+from lanesim.agents.dqn.learner import demonstration_loss, mask_margin_loss
 from lanesim.core.errors import LanesimError
 from tests.refusals import refused
 from tests.roads import short_highway3_scenario
@@ -35,6 +35,18 @@ def test_no_loss_once_every_masked_action_is_a_margin_below():
     assert mask_margin_loss(q, safe, margin=0.5).item() == 0.0
 
 
+def test_the_demonstration_loss_by_hand():
+    q = torch.tensor([[1.0, 3.0, 2.5, 0.0, 5.0],
+                      [4.0, 1.0, 1.0, 1.0, 1.0]], requires_grad=True)
+    taught = torch.tensor([1, 0])  # row 1: the taught action is a margin ahead already
+    loss = demonstration_loss(q, taught, margin=1.0)
+    # Row 0: max(1+1, 3, 2.5+1, 0+1, 5+1) − 3 = 3; row 1: max(4, 2, 2, 2, 2) − 4 = 0.
+    assert loss.item() == pytest.approx(3.0 / 2)
+    loss.backward()
+    # The best other action is pushed down and the taught one up, by the same amount.
+    assert q.grad.tolist() == [[0.0, -0.5, 0.0, 0.0, 0.5], [0.0] * 5]
+
+
 def test_mask_loss_needs_the_layer_and_a_positive_margin():
     with pytest.raises(LanesimError, match="mask_loss = 1.0 is not allowed"):
         DQNConfig(obs="sensor", mask_loss=1.0)
@@ -42,6 +54,34 @@ def test_mask_loss_needs_the_layer_and_a_positive_margin():
         DQNConfig(obs="sensor", shield=True, mask_loss=-1.0)
     with pytest.raises(LanesimError, match="mask_margin"):
         DQNConfig(obs="sensor", shield=True, mask_loss=1.0, mask_margin=0.0)
+
+
+def test_the_keep_left_teacher_picks_left_else_faster_else_idle_else_slower():
+    from lanesim.agents.baselines import keep_left_actions
+
+    allowed = np.array([[1, 1, 1, 1, 1],   # left
+                        [0, 1, 1, 1, 1],   # faster
+                        [0, 1, 1, 0, 1],   # idle
+                        [0, 0, 1, 0, 1],   # slower: right is never the rule's choice
+                        [0, 0, 0, 0, 0]], bool)  # nothing allowed: slower
+    assert keep_left_actions(allowed).tolist() == [0, 3, 1, 4, 4]
+    assert keep_left_actions(allowed[1]) == 3  # one row
+
+
+def test_the_teacher_needs_the_mask_loss():
+    with pytest.raises(LanesimError, match="teacher = 'keep_left' is not allowed"):
+        DQNConfig(obs="sensor", shield=True, teacher="keep_left")
+    with pytest.raises(LanesimError, match="teacher"):
+        DQNConfig(obs="sensor", shield=True, mask_loss=1.0, teacher="mpc")
+
+
+@pytest.mark.sumo
+def test_a_teacher_without_the_mask_loss_is_one_line_and_writes_nothing(run_cli, tmp_path):
+    out = tmp_path / "run"
+    result = run_cli("train", "highway3/dense", "--obs", "sensor", "--shield", "--safety",
+                     "none", "--teacher", "keep_left", "--out", out)
+    refused(result, "teacher = 'keep_left' is not allowed", "mask_loss")
+    assert not out.exists()
 
 
 @pytest.mark.sumo
@@ -65,6 +105,62 @@ def test_the_ray_backend_refuses_mask_loss_before_anything_starts(tmp_path):
 @pytest.fixture(scope="module")
 def dense_short(tmp_path_factory):
     return short_highway3_scenario(tmp_path_factory.mktemp("scen"), 1200, 20, 15)
+
+
+@pytest.fixture(scope="module")
+def shielded_batch(dense_short):
+    """A batch of 32 from 60 real SUMO steps behind the layer, guard off (with masks)."""
+    from lanesim.agents.dqn.checkpoint import space_signature
+    from lanesim.agents.dqn.envs import make_vector_env
+    from lanesim.agents.dqn.networks import make_network
+    from lanesim.agents.dqn.replay import ReplayMemory
+    from lanesim.agents.dqn.train import Collector, make_shield
+
+    cfg = DQNConfig(scenario=dense_short, obs="sensor", safety="none", shield=True,
+                    mask_loss=1.0, seed=4)
+    envs = make_vector_env(cfg, 1, processes=False)
+    try:
+        signature = space_signature(envs.single_observation_space)
+        memory = ReplayMemory(500, signature, 1, masks=5)
+        collector = Collector(envs, memory, np.random.default_rng(0), make_shield(cfg),
+                              record_masks=True)
+        collector.reset([4])
+        net = make_network(cfg, signature, 5)
+        for _ in range(60):
+            collector.step(net, epsilon=1.0)
+    finally:
+        envs.close()
+    return signature, memory.sample(32, np.random.default_rng(2), gamma=0.99)
+
+
+@pytest.mark.sumo
+def test_the_keep_left_teacher_teaches_the_rules_pick_among_the_safe_actions(
+        shielded_batch):
+    """Updates with the keep-left teacher on one real batch: the mask's margin loss plus
+    the loss towards the rule's pick falls, and the greedy actions become the picks."""
+    from lanesim.agents.baselines import keep_left_actions
+    from lanesim.agents.dqn.learner import Learner
+
+    signature, batch = shielded_batch
+    pick = torch.as_tensor(keep_left_actions(batch["safe"]))
+    assert len(set(pick.tolist())) > 1  # the rule's pick changes with the traffic
+    cfg = DQNConfig(obs="sensor", safety="none", shield=True, mask_loss=1.0,
+                    mask_margin=1.0, teacher="keep_left", learning_rate=1e-3, seed=0)
+    torch.manual_seed(0)
+    learner = Learner(cfg, signature, 5)
+
+    def taught() -> tuple[float, float]:
+        with torch.no_grad():
+            q = learner.online({k: torch.as_tensor(v) for k, v in batch["obs"].items()})
+        loss = (mask_margin_loss(q, torch.as_tensor(batch["safe"]), 1.0)
+                + demonstration_loss(q, pick, 1.0)).item()
+        return loss, float((q.argmax(dim=1) == pick).float().mean())
+
+    before, agree_before = taught()
+    for _ in range(60):
+        learner.update(batch)
+    after, agree_after = taught()
+    assert after < 0.5 * before and agree_after > agree_before and agree_after >= 0.9
 
 
 @pytest.mark.sumo
@@ -125,6 +221,7 @@ def test_a_run_with_mask_loss_trains_and_drives_with_or_without_its_layer(tmp_pa
     ckpt = train(cfg, tmp_path / "run", quiet=True, log=lambda *_: None)
     state = load_checkpoint(ckpt)
     assert state["config"]["mask_loss"] == 1.0 and "shield" in state
+    assert state["config"]["teacher"] == "layer"  # the default
     assert len(margins) == 30 and np.mean(margins[-10:]) < np.mean(margins[:10])
     assert parse_spec(f"dqn_nolayer:{ckpt}") == ("dqn_nolayer", str(ckpt))
     alone, behind = make_agent(f"dqn_nolayer:{ckpt}"), make_agent(f"dqn:{ckpt}")

@@ -26,3 +26,10 @@ def test_each_ablation_variant_changes_one_part_of_the_base():
         "deepset": {"obs": "sensor+kinematics", "kinematics_encoder": "deepset"},
         "long": {"total_steps": 600_000, "checkpoint_every": 50_000},
     }
+
+
+def test_the_taught_recipe_is_safe_alone_with_the_keep_left_teacher():
+    from lanesim.agents.dqn.recipes import SAFE_ALONE, SAFE_TAUGHT
+
+    assert SAFE_TAUGHT.teacher == "keep_left" and SAFE_ALONE.teacher == "layer"
+    assert dataclasses.replace(SAFE_TAUGHT, teacher="layer") == SAFE_ALONE

@@ -108,6 +108,13 @@ class DQNConfig:
     mask_margin: float = option(1.0, min=0.0, min_open=True, doc="mask_loss: how far (in "
                                 "Q units) each masked action is pushed below the best safe "
                                 "one")
+    teacher: str = option("layer", choices=("layer", "keep_left"), doc="mask_loss: what "
+                          "the loss teaches. 'layer': the layer's mask (what not to do). "
+                          "'keep_left': that, and DQfD's margin towards the action a "
+                          "keep-left rule picks among the allowed ones (left, else faster, "
+                          "else idle, else slower; lanesim.agents.baselines."
+                          "keep_left_actions), so the network also learns which safe "
+                          "action drives fast")
     freeze_conv: bool = option(False, doc="keep the image convolutions fixed (transfer "
                                "learning)")
     net_version: int = option(2, choices=COMPACT_VERSIONS, doc="compact network revision: 1 "
@@ -131,6 +138,9 @@ class DQNConfig:
         if self.mask_loss and not self.shield:  # the loss is taught by the layer's mask
             raise not_allowed("train", "mask_loss", self.mask_loss, "0 unless shield is "
                               "on (the loss teaches the safety layer's mask)")
+        if self.teacher != "layer" and not self.mask_loss:  # nothing would learn from it
+            raise not_allowed("train", "teacher", self.teacher, "'layer' unless mask_loss "
+                              "is on (the teacher labels the mask loss's actions)")
         if self.kinematics_encoder != "flat" and "kinematics" not in OBS_PARTS[self.obs]:
             raise not_allowed("train", "kinematics_encoder", self.kinematics_encoder,
                               "'flat' unless obs has 'kinematics' (it encodes that table)")

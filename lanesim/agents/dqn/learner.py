@@ -8,7 +8,11 @@ With ``mask_loss`` the batch carries each state's ``safe`` actions (the safety
 layer's mask when it was collected) and the update adds
 :func:`mask_margin_loss`, DQfD's large-margin loss (Hester et al. 2018) with the
 layer as the demonstrator: the network learns to rank every masked action below
-the best allowed one, so its greedy action alone is one the layer allows.
+the best allowed one, so its greedy action alone is one the layer allows. With
+``teacher = "keep_left"`` the update also adds :func:`demonstration_loss` towards the
+action the keep-left rule picks among the allowed ones
+(:func:`~lanesim.agents.baselines.keep_left_actions`): the layer says what not to do,
+the rule which safe action drives fast.
 
 One :class:`Learner` serves the single-process trainer, the learner thread and the
 distributed learner, so the update exists once.
@@ -23,6 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from lanesim.agents.baselines import keep_left_actions
 from lanesim.agents.dqn.config import DQNConfig
 from lanesim.agents.dqn.networks import greedy_actions, make_network, to_tensors
 
@@ -54,6 +59,19 @@ def mask_margin_loss(q: torch.Tensor, safe: torch.Tensor, margin: float) -> torc
     best_safe = q.detach().masked_fill(~safe, -torch.inf).amax(dim=1, keepdim=True)
     hinge = F.relu(q - best_safe + margin).masked_fill(safe, 0.0)
     return hinge.sum(dim=1).mean()
+
+
+def demonstration_loss(q: torch.Tensor, expert: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD's large-margin loss (Hester et al. 2018) towards one demonstrated action a_E
+    per state (``expert``, int (batch,)): the batch mean of max over a of (Q(s,a) +
+    ``margin`` where a ≠ a_E) − Q(s,a_E). Unlike :func:`mask_margin_loss` the gradient
+    reaches Q(s,a_E) as well: it pushes the taught action up as much as the best other
+    one down, so the loss moves no value level on its own (:func:`mask_margin_loss` with
+    a single allowed action a state lets the pushes drag every value through the shared
+    layers: trained so, the run's loss grew from ~2 to ~20,000 in 70k steps)."""
+    expert = expert.long().unsqueeze(1)
+    bonus = torch.full_like(q, margin).scatter(1, expert, 0.0)
+    return ((q + bonus).amax(dim=1) - q.gather(1, expert).squeeze(1)).mean()
 
 
 class Learner:
@@ -93,7 +111,11 @@ class Learner:
             loss = F.smooth_l1_loss(q_taken, y)  # Huber
         if self.cfg.mask_loss:
             safe = torch.as_tensor(batch["safe"], device=self.device)
-            loss = loss + self.cfg.mask_loss * mask_margin_loss(q, safe, self.cfg.mask_margin)
+            taught = mask_margin_loss(q, safe, self.cfg.mask_margin)
+            if self.cfg.teacher == "keep_left":  # and the rule's pick among the safe ones
+                pick = torch.as_tensor(keep_left_actions(batch["safe"]), device=self.device)
+                taught = taught + demonstration_loss(q, pick, self.cfg.mask_margin)
+            loss = loss + self.cfg.mask_loss * taught
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.max_grad_norm,
