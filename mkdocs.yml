@@ -118,7 +118,7 @@ nav:
       - Retraining dqn on the shipped settings: results/dqn-retrain.md
       - "The DQN's parts, one at a time": results/dqn-ablation.md
       - Driving without SUMO's guard (dqn_safe): results/dqn-safe.md
-      - A network safe on its own (mask loss): results/dqn-safe-alone.md
+      - A network safe on its own (mask loss, teacher): results/dqn-safe-alone.md
       - The observation study: results/observation-study.md
       - Distributed training: results/distributed.md
       - Lane detection: results/lane-detection.md

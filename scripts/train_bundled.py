@@ -17,8 +17,8 @@ network (``mask_loss``), so that it drives safely without the layer; one env in 
 process; writes ``runs/safe_alone`` (not bundled;
 ``docs/results/dqn-safe-alone.md``).
 
-``--model safe_taught``: ``safe_alone`` taught the action a keep-left rule picks among
-those the layer allows, not the layer's whole mask (``teacher = "keep_left"``); writes
+``--model safe_taught``: ``safe_alone`` also taught the action a keep-left rule picks
+among those the layer allows (``teacher = "keep_left"``), margin 1; writes
 ``runs/safe_taught`` (not bundled).
 
 ``--model group``: the ``dqn`` recipe trained on four egos driving together in one SUMO

@@ -28,8 +28,10 @@ def test_each_ablation_variant_changes_one_part_of_the_base():
     }
 
 
-def test_the_taught_recipe_is_safe_alone_with_the_keep_left_teacher():
+def test_the_taught_recipe_is_safe_alone_with_the_keep_left_teacher_at_margin_1():
     from lanesim.agents.dqn.recipes import SAFE_ALONE, SAFE_TAUGHT
 
     assert SAFE_TAUGHT.teacher == "keep_left" and SAFE_ALONE.teacher == "layer"
-    assert dataclasses.replace(SAFE_TAUGHT, teacher="layer") == SAFE_ALONE
+    assert SAFE_TAUGHT.mask_margin == 1.0
+    assert dataclasses.replace(SAFE_TAUGHT, teacher="layer",
+                               mask_margin=SAFE_ALONE.mask_margin) == SAFE_ALONE

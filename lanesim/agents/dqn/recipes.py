@@ -12,11 +12,12 @@ transitions in one replay memory); it is not bundled. :data:`SAFE_ALONE` is
 replayed state's masked actions are pushed a margin below its best safe one), so that
 the network alone drives safely; one env in this process; it is not
 bundled (``docs/results/dqn-safe-alone.md``). :data:`SAFE_TAUGHT` is :data:`SAFE_ALONE`
-taught a demonstrator instead of the bare mask: in each replayed state the action a
-keep-left rule picks among those the layer allows (``teacher = "keep_left"``); it is not
-bundled. :data:`SPREAD` is :data:`GUARDED` trained
-on four spread egos of one SUMO (``--vector-env egos``: one process, no env workers;
-``docs/results/dqn-retrain.md``); it is not bundled.
+also taught a demonstrator: in each replayed state the action a keep-left rule picks
+among those the layer allows (``teacher = "keep_left"``), with a margin of 1 (ahead of
+0.1 at each of 3 training seeds; ``docs/results/dqn-safe-alone.md``); it is not
+bundled. :data:`SPREAD` is :data:`GUARDED` trained on four spread egos of one SUMO
+(``--vector-env egos``: one process, no env workers; ``docs/results/dqn-retrain.md``);
+it is not bundled.
 
 :data:`ABLATION` is the component ablation (``studies/dqn_ablation.py``,
 ``docs/results/dqn-ablation.md``): :data:`GUARDED` with one env in this process (so two
@@ -43,7 +44,7 @@ SAFE = dataclasses.replace(
     GUARDED, total_steps=150_000, safety="none", shield=True, n_step=3,
     epsilon_start=0.2, epsilon_end=0.02, epsilon_fraction=0.3, checkpoint_every=25_000)
 SAFE_ALONE = dataclasses.replace(SAFE, num_envs=1, mask_loss=1.0, mask_margin=0.1)
-SAFE_TAUGHT = dataclasses.replace(SAFE_ALONE, teacher="keep_left")
+SAFE_TAUGHT = dataclasses.replace(SAFE_ALONE, teacher="keep_left", mask_margin=1.0)
 GROUP = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="together")
 SPREAD = dataclasses.replace(GUARDED, num_envs=4, vector_env="egos", placement="spread",
                              checkpoint_every=50_000)
