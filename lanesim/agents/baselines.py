@@ -9,9 +9,9 @@
   (``info["action_mask"]``), from its own generator seeded at ``reset``.
 
 :func:`keep_left_actions` is a one-rule driver over any set of allowed actions: left,
-else faster, else idle, else slower. Among the actions the DQN's safety layer allows it
-drives ``highway3/dense`` about as fast as the bundled ``dqn`` (``docs/results``); the
-``keep_left`` teacher of the DQN's mask loss is this rule.
+else faster, else idle, else slower. On ``highway3/dense`` it drives about as fast as
+the bundled ``dqn`` with SUMO's guard, and as ``dqn_safe`` behind the DQN's safety layer
+(``docs/results``); the ``keep_left`` teacher of the DQN's mask loss is this rule.
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ def demonstration_loss(q: torch.Tensor, expert: torch.Tensor, margin: float) -> 
     reaches Q(s,a_E) as well: it pushes the taught action up as much as the best other
     one down, so the loss moves no value level on its own (:func:`mask_margin_loss` with
     a single allowed action a state lets the pushes drag every value through the shared
-    layers: trained so, the run's loss grew from ~2 to ~20,000 in 70k steps)."""
+    layers: trained so, a run's loss grows from ~2 to ~20,000 in 70k steps)."""
     expert = expert.long().unsqueeze(1)
     bonus = torch.full_like(q, margin).scatter(1, expert, 0.0)
     return ((q + bonus).amax(dim=1) - q.gather(1, expert).squeeze(1)).mean()
