@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from training_curves import save_figure  # studies/, on the path when run as a script
 
 from lanesim.agents.dqn.recipes import ABLATION
 from lanesim.experiments.report.stats import mean_interval
@@ -157,18 +158,9 @@ def curves(out: Path, variants: list[str], seeds: list[int], path: Path) -> Path
             draw(axes[1], v, seeds[0], f"{v}, seed {seeds[0]}")
     axes[0].set_title("150,000 steps: a line per training seed")
     axes[1].set_title("four times the steps")
-    for ax in axes:
-        ax.set_xlabel("env steps")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
     axes[0].set_ylabel("episode mean speed, km/h\n(mean of the last 25 training episodes)")
-    fig.suptitle("DQN ablation on highway3/dense: training episodes (exploring)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    print(f"wrote {path}")
-    return path
+    return save_figure(fig, axes, "DQN ablation on highway3/dense: training episodes "
+                       "(exploring)", path, legend="lower right")
 
 
 def main() -> None:

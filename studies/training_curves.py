@@ -35,10 +35,18 @@ def plot(runs: list[Path], out: Path, title: str, window: int = 25) -> Path:
                       label=run.name)
     speed_ax.set_ylabel(f"episode mean speed, km/h (last {window} episodes)")
     crash_ax.set_ylabel(f"episodes with a collision, % (last {window})")
-    for ax in (speed_ax, crash_ax):
+    return save_figure(fig, (speed_ax, crash_ax), title, out, legend="best")
+
+
+def save_figure(fig, axes, title: str, out: Path, legend: str) -> Path:
+    """Env steps on every x axis, a grid and a legend (at ``legend``) on each, the
+    title; writes ``out`` and closes the figure."""
+    import matplotlib.pyplot as plt
+
+    for ax in axes:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
-        ax.legend(loc="best")
+        ax.legend(loc=legend)
     fig.suptitle(title)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -107,29 +107,40 @@ def dense_short(tmp_path_factory):
     return short_highway3_scenario(tmp_path_factory.mktemp("scen"), 1200, 20, 15)
 
 
-@pytest.fixture(scope="module")
-def shielded_batch(dense_short):
-    """A batch of 32 from 60 real SUMO steps behind the layer, guard off (with masks)."""
+def collect_behind_the_layer(scenario, seed: int, steps: int, epsilon: float,
+                             each_step=None):
+    """``steps`` real SUMO steps of one env, guard off, behind the layer, its masks kept
+    in the replay memory; ``each_step(memory, collector)`` runs before every step.
+    Returns the observation signature and the memory."""
     from lanesim.agents.dqn.checkpoint import space_signature
     from lanesim.agents.dqn.envs import make_vector_env
     from lanesim.agents.dqn.networks import make_network
     from lanesim.agents.dqn.replay import ReplayMemory
     from lanesim.agents.dqn.train import Collector, make_shield
 
-    cfg = DQNConfig(scenario=dense_short, obs="sensor", safety="none", shield=True,
-                    mask_loss=1.0, seed=4)
+    cfg = DQNConfig(scenario=scenario, obs="sensor", safety="none", shield=True,
+                    mask_loss=1.0, seed=seed)
     envs = make_vector_env(cfg, 1, processes=False)
     try:
         signature = space_signature(envs.single_observation_space)
         memory = ReplayMemory(500, signature, 1, masks=5)
+        net = make_network(cfg, signature, 5)
         collector = Collector(envs, memory, np.random.default_rng(0), make_shield(cfg),
                               record_masks=True)
-        collector.reset([4])
-        net = make_network(cfg, signature, 5)
-        for _ in range(60):
-            collector.step(net, epsilon=1.0)
+        collector.reset([seed])
+        for _ in range(steps):
+            if each_step is not None:
+                each_step(memory, collector)
+            collector.step(net, epsilon=epsilon)
     finally:
         envs.close()
+    return signature, memory
+
+
+@pytest.fixture(scope="module")
+def shielded_batch(dense_short):
+    """A batch of 32 from 60 random real SUMO steps behind the layer (with masks)."""
+    signature, memory = collect_behind_the_layer(dense_short, seed=4, steps=60, epsilon=1.0)
     return signature, memory.sample(32, np.random.default_rng(2), gamma=0.99)
 
 
@@ -167,29 +178,15 @@ def test_the_keep_left_teacher_teaches_the_rules_pick_among_the_safe_actions(
 def test_the_memory_keeps_the_mask_each_observation_was_acted_under(dense_short):
     """Real SUMO, guard off, behind the layer: the mask stored with each observation is
     the one the collector acted under (the env's and the layer's), and batches carry it."""
-    from lanesim.agents.dqn.checkpoint import space_signature
-    from lanesim.agents.dqn.envs import make_vector_env
-    from lanesim.agents.dqn.networks import make_network
-    from lanesim.agents.dqn.replay import ReplayMemory
-    from lanesim.agents.dqn.train import Collector, make_shield
+    seen = []
 
-    cfg = DQNConfig(scenario=dense_short, obs="sensor", safety="none", shield=True,
-                    mask_loss=1.0, seed=3)
-    envs = make_vector_env(cfg, 1, processes=False)
-    try:
-        signature = space_signature(envs.single_observation_space)
-        memory = ReplayMemory(500, signature, 1, masks=5)
-        net = make_network(cfg, signature, 5)
-        collector = Collector(envs, memory, np.random.default_rng(0), make_shield(cfg),
-                              record_masks=True)
-        collector.reset([3])
-        seen = []
-        for _ in range(40):
-            assert memory.safe[0, memory.current[0]].tolist() == collector.mask[0].tolist()
-            seen.append(collector.mask[0].copy())
-            collector.step(net, epsilon=0.5)
-    finally:
-        envs.close()
+    def check(memory, collector):
+        assert memory.safe[0, memory.current[0]].tolist() == collector.mask[0].tolist()
+        seen.append(collector.mask[0].copy())
+
+    _, memory = collect_behind_the_layer(dense_short, seed=3, steps=40, epsilon=0.5,
+                                         each_step=check)
+    assert len(seen) == 40
     assert not np.all(seen)  # dense traffic: the layer masked something
     batch = memory.sample(16, np.random.default_rng(1), gamma=0.99)
     assert batch["safe"].shape == (16, 5) and batch["safe"].any(axis=1).all()
