@@ -20,8 +20,7 @@ import libsumo
 import numpy as np
 
 from lanesim.env.actions import Action
-
-EGO = "ego"
+from lanesim.env.lanesim_env import EGO_ID as EGO
 
 
 def _lane_speed(top: float, leader: tuple[str, float] | None, horizon_m: float) -> float:
