@@ -71,7 +71,7 @@ from lanesim.sim.episode_start import TrafficStart
 from lanesim.sim.sumo import Neighbours, Simulation, SumoConfig, sumo_version
 from lanesim.sim.sumo import reading as readmod
 from lanesim.sim.sumo import simulation as simmod
-from lanesim.sim.window import MAINTAIN_EVERY_S, TrafficWindow
+from lanesim.sim.window import TrafficWindow
 
 SCENARIO = "highway3/dense"
 EGO = "ego"
@@ -790,7 +790,7 @@ def main() -> None:
     light = None if args.no_light else LanesimEnv(SCENARIO, backend="libsumo", overrides={
         "observation": {"image": False, "sensor": False, "ego": True}})
     sc = env.scenario
-    every = round(MAINTAIN_EVERY_S / sc.episode.decision_interval_s)
+    every = round(sc.traffic.window.upkeep_s / sc.episode.decision_interval_s)
     steps = args.steps or every
     context_m = max(sc.observation.reach_m, 100.0)  # as the env subscribes
     seeds = list(range(args.episodes))

@@ -94,6 +94,8 @@ class WindowConfig:
                              "road)", min=0.0, max=5000.0)
     ahead_m: float = option(0.0, doc="keep vehicles up to this far ahead of the ego (0: whole "
                             "road)", min=0.0, max=5000.0)
+    upkeep_s: float = option(2.0, doc="take vehicles out of SUMO and put ghosts back every "
+                             "this many simulated seconds", min=0.5, max=10.0)
 
     @property
     def enabled(self) -> bool:

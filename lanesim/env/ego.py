@@ -188,8 +188,8 @@ class EgoEpisode:
             flags["invalid_action"] = True
         elif action in (Action.FASTER, Action.SLOWER):
             step = sc.ego.speed_step_mps if action == Action.FASTER else -sc.ego.speed_step_mps
-            self.target_speed_mps = float(np.clip(self.target_speed_mps + step, 0.0,
-                                                  sc.ego.max_speed_mps))
+            self.target_speed_mps = min(max(self.target_speed_mps + step, 0.0),
+                                        float(sc.ego.max_speed_mps))
             sim.set_target_speed(self.target_speed_mps, self.ego_id)
         return 0
 

@@ -91,12 +91,14 @@ class KpiTracker:
         if ego_pos is None:
             return
         nb = snap.neighbours
+        # Python floats, not numpy scalars, in the loop: the same values, faster.
+        lane_pos, lengths = nb.lane_pos_m.tolist(), nb.length_m.tolist()
         for i, vid in enumerate(nb.ids):
-            pos = self.route_pos_m(nb.road_ids[i], float(nb.lane_pos_m[i]))
+            pos = self.route_pos_m(nb.road_ids[i], lane_pos[i])
             if pos is None:
                 continue
             gap = pos - ego_pos
-            if gap - nb.length_m[i] > 0:
+            if gap - lengths[i] > 0:
                 side = AHEAD
             elif gap + ego.length_m < 0:
                 side = BEHIND

@@ -29,6 +29,9 @@ from gymnasium.vector.utils import batch_space
 from lanesim.env.multi import ManyEgos
 
 
+_SCALARS = (int, float, bool)
+
+
 def batch_infos(infos: list[dict]) -> dict[str, Any]:
     """The sub-envs' info dicts as one, the layout Gymnasium's ``VectorEnv._add_info``
     builds one sub-env at a time (per key an array over the sub-envs, typed by the first
@@ -38,33 +41,43 @@ def batch_infos(infos: list[dict]) -> dict[str, Any]:
     columns: dict[str, list[tuple[int, Any]]] = {}
     for i, info in enumerate(infos):
         for key, value in info.items():
-            columns.setdefault(key, []).append((i, value))
+            column = columns.get(key)
+            if column is None:
+                columns[key] = [(i, value)]
+            else:
+                column.append((i, value))
     out: dict[str, Any] = {}
     for key, items in columns.items():
         first = items[0][1]
+        everyone = len(items) == n
+        kind = type(first)
         if key != "final_obs" and isinstance(first, dict):
             subs: list[dict] = [{} for _ in range(n)]
             for i, value in items:
                 subs[i] = value
             array = batch_infos(subs)
-        elif len(items) == n and key != "final_obs" and (
-                type(first) in (int, float, bool) or isinstance(first, np.number | np.ndarray)):
+        elif everyone and key != "final_obs" and isinstance(first, np.ndarray):
             # every sub-env has it (the usual case): one array from the values in order
-            dtype = first.dtype if isinstance(first, np.ndarray) else type(first)
-            array = np.array([value for _, value in items], dtype=dtype)
+            array = np.stack([value for _, value in items]).astype(first.dtype, copy=False)
+        elif everyone and key != "final_obs" and (kind in _SCALARS
+                                                  or isinstance(first, np.number)):
+            array = np.array([value for _, value in items], dtype=kind)
         else:
             if key == "final_obs":
                 array = np.full(n, fill_value=None, dtype=object)
-            elif type(first) in (int, float, bool) or isinstance(first, np.number):
-                array = np.zeros(n, dtype=type(first))
+            elif kind in _SCALARS or isinstance(first, np.number):
+                array = np.zeros(n, dtype=kind)
             elif isinstance(first, np.ndarray):
                 array = np.zeros((n, *first.shape), dtype=first.dtype)
             else:
                 array = np.full(n, fill_value=None, dtype=object)
             for i, value in items:
                 array[i] = value
-        mask = np.zeros(n, dtype=np.bool_)
-        mask[[i for i, _ in items]] = True
+        if everyone:
+            mask = np.ones(n, dtype=np.bool_)
+        else:
+            mask = np.zeros(n, dtype=np.bool_)
+            mask[[i for i, _ in items]] = True
         out[key], out[f"_{key}"] = array, mask
     return out
 

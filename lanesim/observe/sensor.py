@@ -147,15 +147,9 @@ class RaySensor:
                     segments[i].append((starts[bounds[i]:bounds[i + 1]],
                                         edges[bounds[i]:bounds[i + 1]]))
         if self.road_edges:
-            for i, ego in enumerate(egos):
-                # the same scalar arithmetic as read(), for equal readings
-                x, y = ego.centre_m
-                rad = math.radians(ego.angle_deg)
-                si, co = math.sin(rad), math.cos(rad)
-                a, b = self._edge_candidates(x, y)
-                if len(a):
-                    a_ego = _to_ego(a, x, y, si, co)
-                    segments[i].append((a_ego, _to_ego(b, x, y, si, co) - a_ego))
+            for i, (a_ego, e_ego) in enumerate(self._edges_many(egos, sin, cos)):
+                if len(a_ego):
+                    segments[i].append((a_ego, e_ego))
         out: list[np.ndarray | None] = [None] * len(pairs)
         rows, cut = [], [0]
         for i, parts in enumerate(segments):
@@ -176,6 +170,25 @@ class RaySensor:
                     out[i] = readings[k]
                     k += 1
         return out
+
+    def _edges_many(self, egos: list[EgoState], sin: np.ndarray,
+                    cos: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Each ego's road-edge segments in its own frame (starts, edge vectors), for all
+        egos in one pass: per element the same arithmetic as :meth:`read`'s."""
+        found = [self._edge_candidates(*ego.centre_m) for ego in egos]
+        counts = [len(a) for a, _ in found]
+        if not sum(counts):
+            return [(a, a) for a, _ in found]
+        owner = np.repeat(np.arange(len(egos)), counts)
+        a = np.concatenate([a for a, _ in found])
+        b = np.concatenate([b for _, b in found])
+        ox = np.array([ego.centre_m[0] for ego in egos])[owner]
+        oy = np.array([ego.centre_m[1] for ego in egos])[owner]
+        si, co = sin[owner], cos[owner]
+        a_ego = _rotate_many(a[:, 0] - ox, a[:, 1] - oy, si, co)
+        e_ego = _rotate_many(b[:, 0] - ox, b[:, 1] - oy, si, co) - a_ego
+        cuts = np.cumsum(counts)[:-1]
+        return list(zip(np.split(a_ego, cuts), np.split(e_ego, cuts), strict=True))
 
     def _faces_many(self, nb: dict, owner: np.ndarray | None, ox, oy, sin, cos, egos: int):
         """Ego-frame faces of the vehicles of one or many egos (``owner``: each vehicle's
@@ -289,6 +302,11 @@ def _concat_neighbours(groups: list[Neighbours]) -> dict[str, np.ndarray]:
 def _rotate(xy: np.ndarray, sin: float, cos: float) -> np.ndarray:
     """World vectors → ego frame (x right, y ahead) for an ego heading with this sin/cos."""
     return np.stack([xy[:, 0] * cos - xy[:, 1] * sin, xy[:, 0] * sin + xy[:, 1] * cos], axis=1)
+
+
+def _rotate_many(dx: np.ndarray, dy: np.ndarray, sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
+    """:func:`_rotate` with a sin and cos per vector (the same arithmetic per element)."""
+    return np.stack([dx * cos - dy * sin, dx * sin + dy * cos], axis=1)
 
 
 def _to_ego(points: np.ndarray, ox: float, oy: float, sin: float, cos: float) -> np.ndarray:

@@ -142,7 +142,9 @@ class EgoObservation:
             else:
                 values += [det.ego_lane_index / max(lanes - 1, 1),
                            det.ego_offset_m / half_width, det.confidence]
-        return np.clip(np.asarray(values, dtype=np.float32), -1.0, 1.0)
+        out = np.asarray(values, dtype=np.float32)
+        # np.clip's value, without its per-call overhead (most of this part's time)
+        return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
 
 
 def build_parts(cfg: ObservationConfig, draw_image, sensor) -> list:

@@ -51,10 +51,6 @@ from lanesim.sim.sumo import EgoState, Simulation
 from lanesim.sim.sumo.vehicles import BackgroundVehicles
 from lanesim.sim.warm_states import WarmGhosts
 
-#: How often (simulated seconds) vehicles are taken out and put back: every
-#: 2 s passes the fidelity guard as every 1 s did (README; on 640 paired seeds
-#: it moved no criterion by more than 2 %) at half the upkeep.
-MAINTAIN_EVERY_S = 2.0
 #: Vehicles this close to the window's front follow the ghosts ahead of them.
 FRONT_HOLD_M = 150.0
 #: Ghosts further than this outside the window are dropped: they cannot come back
@@ -99,6 +95,7 @@ class TrafficWindow:
         self.network = network
         self.coords = coords
         self.behind_m, self.ahead_m = config.behind_m, config.ahead_m
+        self.upkeep_s = config.upkeep_s  # how often (simulated s) vehicles go out and back
         self.keep_out_m = keep_out_m  # never put a vehicle back closer than this to the ego
         self._route_index: dict[tuple[str, ...], int] = {}
         self._route_list: list[_Route] = []
@@ -159,7 +156,7 @@ class TrafficWindow:
         self.maintain_many(egos, time_s)
 
     def maintain(self, ego: EgoState, time_s: float) -> None:
-        """Every ``MAINTAIN_EVERY_S`` of simulated time: move vehicles out of and into SUMO."""
+        """Every ``upkeep_s`` of simulated time: move vehicles out of and into SUMO."""
         if time_s + 1e-9 < self._next_s:
             return
         (ego_id,) = self._ego_s
@@ -176,7 +173,7 @@ class TrafficWindow:
             self._ego_s[ego_id] = (ego_s if ego_s is not None
                                    else self._ego_s[ego_id] + ego.speed_mps * dt)
         rears, fronts = self._spans()
-        self._last_s, self._next_s = time_s, time_s + MAINTAIN_EVERY_S
+        self._last_s, self._next_s = time_s, time_s + self.upkeep_s
         vehicles, ghosts = self._vehicles, self._ghosts
         on_road = vehicles.ids()
         present = set(on_road)
@@ -197,22 +194,24 @@ class TrafficWindow:
         near_front = []
         # The ego road's lanes in each window: (window, lane) -> speeds
         lane_speeds: dict[tuple[int, int], list[float]] = {}
+        start_m, route_edges, held = self.coords.start_m, self.coords.route_edges, self._held
         for vid, state in vehicles.states(on_road).items():
-            s = self.coords.s(state.road_id, state.lane_pos_m)
-            if s is None:
+            start = start_m.get(state.road_id)  # the route position: RouteCoordinates.s
+            if start is None:
                 if not state.road_id.startswith(":"):  # a road the ego's traffic never meets
                     vehicles.remove(vid)
                 continue  # inside a junction: placed at the next look
+            s = start + state.lane_pos_m
             w = bisect.bisect_right(rears, s) - 1
             if w >= 0 and s <= fronts[w]:
-                if state.road_id in self.coords.route_edges:
+                if state.road_id in route_edges:
                     lane_speeds.setdefault((w, state.lane_index), []).append(state.speed_mps)
                 if s > fronts[w] - FRONT_HOLD_M:
                     near_front.append((vid, s, self._lane_key(state.road_id, state.lane_index),
                                        state.speed_mps))
-                elif vid in self._held:
+                elif vid in held:
                     vehicles.hold_speed(vid, None)
-                    self._held.discard(vid)
+                    held.discard(vid)
                 continue
             details = vehicles.details(vid)
             r = self._route(details.route)

@@ -188,10 +188,11 @@ def test_spread_egos_each_have_a_window_that_never_overlaps_another():
         venv.reset(seed=7)
         assert egos.spacing_m >= window.behind_m + window.ahead_m
         upkeeps = 0
-        for _ in range(60):
+        decisions = round(12 * window.upkeep_s / egos.scenario.episode.decision_interval_s)
+        for _ in range(decisions):  # 12 upkeeps
             _, _, term, trunc, _ = venv.step(rng.integers(0, 5, size=3))
             if egos.window._last_s != egos._sim.time_s or (term | trunc).any():
-                continue  # kept every 2 s; a respawn opens a window after the upkeep
+                continue  # kept every upkeep_s; a respawn opens a window after the upkeep
             upkeeps += 1
             rears, fronts = egos.window._spans()
             assert len(rears) == 3  # one window per ego, none joined to another
@@ -235,8 +236,12 @@ def test_a_respawned_egos_window_is_filled_from_the_ghosts_at_once():
         egos.episodes["ego_1"].done = True
         egos.respawn("ego_1")
         place = egos.places.claims["ego_1"]
+        for _ in range(5):  # SUMO may find no room there after all: placed again
+            results = egos.step({"ego_0": int(Action.IDLE)})
+            if "ego_1" in results:
+                break
+            place = egos.places.claims["ego_1"]
         centre = egos.coords.s(place.edge_id, place.pos_m)
-        results = egos.step({"ego_0": int(Action.IDLE)})
         assert results["ego_1"][4]["respawned"]
         s = route_positions(egos)
         around = np.sum(np.abs(s - centre) <= 300.0)

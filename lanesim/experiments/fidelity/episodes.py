@@ -140,14 +140,18 @@ def _close_env() -> None:
 
 def settings(env) -> dict[str, object]:
     """The simulation settings in force (``episode.reference`` overrules the others; a
-    group of egos simulates the whole road)."""
+    group of egos starts from the whole road's warmed-up traffic and keeps a window
+    around each ego)."""
     from lanesim.env.multi import ManyEgos
 
-    scenario = env.sim_scenario if isinstance(env, ManyEgos) else env.scenario
-    window = scenario.window
+    many = isinstance(env, ManyEgos)
+    scenario = env.sim_scenario if many else env.scenario
+    window = env.scenario.window
+    where = (f"{window.behind_m:g} m behind, {window.ahead_m:g} m ahead"
+             f"{' of each ego' if many else ''}, upkeep every {window.upkeep_s:g} s"
+             if window else "whole road")
     return {"step_length_s": scenario.step_length_s, "reset_mode": scenario.reset_mode,
-            "window": f"{window.behind_m:g} m behind, {window.ahead_m:g} m ahead"
-            if window else "whole road"}
+            "window": where}
 
 
 def run_task(task: tuple[str, str, dict, str, int, int]) -> list[dict]:

@@ -77,16 +77,18 @@ class BackgroundVehicles:
     def states(self, ids: tuple[str, ...]) -> dict[str, VehicleState]:
         """Edge, lane position, lane index and speed of each of ``ids`` (after the last step)."""
         vehicle = self._api.vehicle
-        results = self._subscription_results(ids) if self._subscribe else {}
         road, pos, lane, speed = (vehicle.getRoadID, vehicle.getLanePosition,
                                   vehicle.getLaneIndex, vehicle.getSpeed)
+        if not self._subscribe:  # libsumo: plain getters
+            return {vid: VehicleState(road(vid), pos(vid), lane(vid), speed(vid)) for vid in ids}
+        results = self._subscription_results(ids)
         out = {}
         for vid in ids:
             r = results.get(vid)
             if r and _ROAD_ID in r:
                 out[vid] = VehicleState(r[_ROAD_ID], r[_LANE_POSITION], r[_LANE_INDEX],
                                         r[_SPEED])
-            else:  # libsumo, or subscribed just now: its values come with the next step
+            else:  # subscribed just now: its values come with the next step
                 out[vid] = VehicleState(road(vid), pos(vid), lane(vid), speed(vid))
         return out
 

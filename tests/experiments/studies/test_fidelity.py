@@ -287,7 +287,8 @@ def test_two_spread_egos_pair_with_the_reference_on_seed_plus_ego(tmp_path, caps
         (agent, "1000", ego) for agent in ("keep_lane", "sumo") for ego in "01"]
     assert all(r["reason"] != "error" and r["egos"] == "2" for r in group)
     assert {r["sumo_seed"] for r in group} == {"1000000"}  # one simulation, seed 1000
-    assert {(r["step_length_s"], r["window"]) for r in group} == {("0.5", "whole road")}
+    assert {(r["step_length_s"], r["window"]) for r in group} == {
+        ("0.5", "300 m behind, 600 m ahead of each ego, upkeep every 4 s")}
     assert all(math.isfinite(float(r["vehicles_within_100m"])) for r in group)
     assert len({r["distance_m"] for r in group if r["agent"] == "sumo"}) == 2  # two egos
     # ego 1 pairs with the reference episode on seed 1001, a simulation of its own

@@ -285,3 +285,33 @@ def test_with_several_windows_a_ghost_drifts_to_its_nearest_windows_lane_speed()
     assert ghosts.speed_mps[0] == pytest.approx(10.0 + 10.0 * rate)
     assert ghosts.speed_mps[1] == pytest.approx(10.0 + 20.0 * rate)
 
+
+
+def _upkeep_times(upkeep_s: float) -> tuple[float, list[float]]:
+    """(the episode's start, the times after a decision at which the window put
+    vehicles back) in 60 s of `sumo` driving on highway3/dense."""
+    sc_overrides = overrides(traffic={"window": {**WINDOW, "upkeep_s": upkeep_s},
+                                      "warmup_s": 120.0}, episode={"duration_s": 60.0})
+    with LanesimEnv("highway3/dense", ego_driver="sumo", overrides=sc_overrides) as env:
+        env.reset(seed=4)
+        start, inserted, times = env.snapshot.time_s, env._window.inserted, []
+        while True:
+            _, _, terminated, truncated, _ = env.step(Action.IDLE)
+            if env._window.inserted != inserted:
+                inserted = env._window.inserted
+                times.append(env.snapshot.time_s)
+            if terminated or truncated:
+                return start, times
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize("upkeep_s", [2.0, 4.0])
+def test_the_window_takes_vehicles_out_and_back_every_upkeep_s(upkeep_s):
+    start, times = _upkeep_times(upkeep_s)
+    assert len(times) >= 3, times  # ghosts came back, again and again
+    # The upkeep after a decision runs when a whole upkeep_s has passed since the
+    # episode's first one: only then do vehicles come back.
+    phases = [((t - start) / upkeep_s) % 1.0 for t in times]
+    assert all(min(p, 1.0 - p) < 1e-6 for p in phases), list(zip(times, phases, strict=True))
+    if upkeep_s == 2.0:  # and 2 s is not 4 s: some came back between two 4 s marks
+        assert any(abs(((t - start) / 4.0) % 1.0 - 0.5) < 1e-6 for t in times), times
