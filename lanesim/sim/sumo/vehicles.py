@@ -1,10 +1,10 @@
 """Reading, removing and inserting background vehicles: what the traffic window asks of SUMO.
 
 :class:`BackgroundVehicles` works on a running :class:`~lanesim.sim.sumo.Simulation`
-with an ego. :meth:`states` reads each vehicle's edge, lane position, lane
-index and speed when the window asks (every 2 simulated seconds). On libsumo
-it uses plain getters: SUMO fills every subscription at every step, and with
-0.5 s steps that cost more (~100 µs a step for ~40 vehicles) than the getters.
+with an ego. :meth:`states` reads each vehicle's edge, lane position, lane index
+and speed when the window asks (at its upkeep, every few simulated seconds). On
+libsumo it uses plain getters: SUMO fills every subscription at every step, and
+with 0.5 s steps that cost more (~100 µs a step for ~40 vehicles) than the getters.
 Over TraCI, where every getter is a round trip to the SUMO process, each
 vehicle gets one variable subscription instead when first seen, so
 :meth:`states` reads them all in one message. The details needed to take a
