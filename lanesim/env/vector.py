@@ -28,7 +28,6 @@ from gymnasium.vector.utils import batch_space
 
 from lanesim.env.multi import ManyEgos
 
-
 _SCALARS = (int, float, bool)
 
 
