@@ -147,7 +147,7 @@ class RaySensor:
                     segments[i].append((starts[bounds[i]:bounds[i + 1]],
                                         edges[bounds[i]:bounds[i + 1]]))
         if self.road_edges:
-            for i, (a_ego, e_ego) in enumerate(self._edges_many(egos, sin, cos)):
+            for i, (a_ego, e_ego) in enumerate(self._edges_many(ox, oy, sin, cos)):
                 if len(a_ego):
                     segments[i].append((a_ego, e_ego))
         out: list[np.ndarray | None] = [None] * len(pairs)
@@ -171,22 +171,21 @@ class RaySensor:
                     k += 1
         return out
 
-    def _edges_many(self, egos: list[EgoState], sin: np.ndarray,
+    def _edges_many(self, ox: np.ndarray, oy: np.ndarray, sin: np.ndarray,
                     cos: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Each ego's road-edge segments in its own frame (starts, edge vectors), for all
-        egos in one pass: per element the same arithmetic as :meth:`read`'s."""
-        found = [self._edge_candidates(*ego.centre_m) for ego in egos]
+        egos (centres ``ox``, ``oy``, heading ``sin``, ``cos``) in one pass: per element
+        the same arithmetic as :meth:`read`'s."""
+        found = [self._edge_candidates(float(x), float(y)) for x, y in zip(ox, oy, strict=True)]
         counts = [len(a) for a, _ in found]
         if not sum(counts):
             return [(a, a) for a, _ in found]
-        owner = np.repeat(np.arange(len(egos)), counts)
+        owner = np.repeat(np.arange(len(found)), counts)
         a = np.concatenate([a for a, _ in found])
         b = np.concatenate([b for _, b in found])
-        ox = np.array([ego.centre_m[0] for ego in egos])[owner]
-        oy = np.array([ego.centre_m[1] for ego in egos])[owner]
-        si, co = sin[owner], cos[owner]
-        a_ego = _rotate_many(a[:, 0] - ox, a[:, 1] - oy, si, co)
-        e_ego = _rotate_many(b[:, 0] - ox, b[:, 1] - oy, si, co) - a_ego
+        x, y, si, co = ox[owner], oy[owner], sin[owner], cos[owner]
+        a_ego = _rotate_many(a[:, 0] - x, a[:, 1] - y, si, co)
+        e_ego = _rotate_many(b[:, 0] - x, b[:, 1] - y, si, co) - a_ego
         cuts = np.cumsum(counts)[:-1]
         return list(zip(np.split(a_ego, cuts), np.split(e_ego, cuts), strict=True))
 
